@@ -1,0 +1,61 @@
+"""The planner contract: ``reset``, ``decide``, ``observe``."""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Protocol, runtime_checkable
+
+from planner.domain import CellState, Decision, Event, Product
+
+
+class NotApplicable(Exception):
+    """Raised by ``reset`` when a planner cannot plan this product (e.g. data it needs is missing).
+
+    The conformance suite skips such pairs with the message as the reason.
+    """
+
+
+@runtime_checkable
+class Planner(Protocol):
+    """A swappable task-allocation policy.
+
+    ``reset`` receives the product and a configuration mapping (seed, weights,
+    horizon, predictor...). ``decide`` is called whenever at least one worker
+    is free and must assign only free workers to available, allowed tasks.
+    ``observe`` receives outcomes (``TaskDone``/``TaskFailed``) so a planner
+    can learn or re-plan.
+    """
+
+    id: str
+
+    def reset(self, product: Product, config: Mapping[str, Any] | None = None) -> None: ...
+
+    def decide(self, state: CellState) -> Decision: ...
+
+    def observe(self, event: Event) -> None: ...
+
+
+class PlannerBase:
+    """Convenience base: stores product/config, ignores events.
+
+    A planner class may define ``conformance_config(product, seed) -> dict``
+    (classmethod) to give the conformance suite the configuration it needs
+    (e.g. a fixed plan), and ``produces_front = True`` when ``twin plan``
+    should show and pick from a Pareto front (see ``twin.front``).
+    """
+
+    id = "base"
+    produces_front = False
+
+    def __init__(self) -> None:
+        self.product: Product | None = None
+        self.config: dict[str, Any] = {}
+
+    def reset(self, product: Product, config: Mapping[str, Any] | None = None) -> None:
+        self.product = product
+        self.config = dict(config or {})
+
+    def decide(self, state: CellState) -> Decision:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def observe(self, event: Event) -> None:
+        return None

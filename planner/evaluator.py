@@ -1,0 +1,322 @@
+"""Fast kinematic evaluator: the cell as the papers evaluate it.
+
+Workers move in straight lines at their nominal speeds (001 Table 6: hand
+0.10 m/s, end effector 0.05 m/s), then work for the task's time; in
+``parallel`` mode they work at the same time (001), in ``sequential`` mode
+strictly one after the other (000 Sec. II-3). A planner is asked for a
+decision whenever a worker is free. The evaluator returns makespan T, the
+safety index S of 001 Eq. (12), the timeline and every violation.
+
+Reading of 001 Eq. (12) used here: ``S = 1/T * sum_t SR_t / D_t`` with t on
+a uniform grid of ``dt`` seconds, each term weighted by ``dt`` -- the time
+average of SR_t / D_t over the run, which is independent of the sampling
+rate. D_t is the hand-to-tool distance, SR_t is SR2 while the human works on
+a rusted screw and SR1 otherwise (001 Eq. 1).
+
+A separation violation is counted when both workers are *working* at the
+same time closer than the human's safety range (001 Sec. 3.1.2 constraint
+1); brief passes while moving are reported through ``min_separation_m`` but
+left to the twin's speed-and-separation monitor.
+
+Hidden truth: with ``failures=True`` a robot attempt on a task with a
+``chance_of_failure`` range fails with a probability drawn uniformly from
+that range (003 Sec. 4.4); the task returns to the pool and the planner
+``observe``s the failure.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from planner.base import Planner
+from planner.domain import (
+    Assignment,
+    CellState,
+    Failure,
+    Product,
+    TaskDone,
+    TaskFailed,
+    Vec3,
+    WorkerState,
+    may_do,
+)
+
+
+def dist(a: Vec3, b: Vec3) -> float:
+    return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+
+
+@dataclass
+class Segment:
+    """One worker's activity on a task: move [t0, t1), work [t1, t2)."""
+
+    task: str
+    worker: str
+    t0: float
+    t1: float
+    t2: float
+    p0: Vec3
+    p1: Vec3
+    outcome: str = "done"
+
+
+@dataclass
+class EvalResult:
+    scenario: str
+    planner: str
+    seed: int
+    makespan_s: float
+    safety_index: float
+    assignments: list[dict[str, Any]]
+    rounds: list[dict[str, Any]]
+    violations: list[dict[str, Any]]
+    min_separation_m: float = math.inf
+    segments: list[Segment] = field(default_factory=list)
+    finished: bool = True
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "scenario": self.scenario,
+            "planner": self.planner,
+            "seed": self.seed,
+            "makespan_s": self.makespan_s,
+            "safety_index": self.safety_index,
+            "min_separation_m": self.min_separation_m,
+            "finished": self.finished,
+            "assignments": self.assignments,
+            "rounds": self.rounds,
+            "violations": self.violations,
+        }
+
+
+def _violation(kind: str, t: float, task: str | None, worker: str | None, detail: str) -> dict:
+    return {"kind": kind, "t_s": round(t, 6), "task": task, "worker": worker, "detail": detail}
+
+
+def evaluate(
+    product: Product,
+    planner: Planner,
+    *,
+    planner_id: str | None = None,
+    seed: int = 0,
+    failures: bool = False,
+    dt: float = 0.05,
+    max_rounds: int | None = None,
+    record_latency: bool = True,
+) -> EvalResult:
+    """Run ``planner`` (already ``reset``) over ``product``; see the module docstring."""
+    cell = product.cell
+    rng = np.random.default_rng(seed)
+    pos: dict[str, Vec3] = {"human": cell.human_start, "robot": cell.robot_start}
+    free_at = {"human": 0.0, "robot": 0.0}
+    current: dict[str, Segment | None] = {"human": None, "robot": None}
+    speed = {"human": cell.hand_speed, "robot": cell.ee_speed}
+    remaining = list(product.ids)
+    done: set[str] = set()
+    failures_seen: list[Failure] = []
+    segments: list[Segment] = []
+    rounds: list[dict[str, Any]] = []
+    violations: list[dict[str, Any]] = []
+    last_human_task: str | None = None
+    t = 0.0
+    max_rounds = max_rounds or 20 * len(product.tasks) + 20
+    n_round = 0
+
+    def finish(worker: str) -> None:
+        nonlocal last_human_task
+        seg = current[worker]
+        if seg is None:
+            return
+        current[worker] = None
+        if seg.outcome == "done":
+            done.add(seg.task)
+            planner.observe(TaskDone(seg.task, worker, seg.t2))  # type: ignore[arg-type]
+        else:
+            remaining.append(seg.task)
+            failures_seen.append(Failure(seg.task, worker, seg.outcome, seg.t2))  # type: ignore[arg-type]
+            planner.observe(TaskFailed(seg.task, worker, seg.t2, seg.outcome))  # type: ignore[arg-type]
+        if worker == "human":
+            last_human_task = seg.task
+
+    while remaining or any(current.values()):
+        # Complete everything that ends at or before t.
+        for w in ("human", "robot"):
+            if current[w] is not None and free_at[w] <= t + 1e-12:
+                finish(w)
+        if not remaining:
+            if any(current.values()):
+                t = min(free_at[w] for w in current if current[w] is not None)
+                continue
+            break
+        free = [w for w in ("human", "robot") if current[w] is None]
+        if cell.mode == "sequential" and len(free) < 2:
+            free = []
+        if not free:
+            t = min(free_at[w] for w in current if current[w] is not None)
+            continue
+        n_round += 1
+        if n_round > max_rounds:
+            violations.append(_violation("stalled", t, None, None, f"no progress after {max_rounds} rounds"))
+            break
+        workers = {
+            w: WorkerState(busy=current[w] is not None, position=pos[w] if current[w] is None else current[w].p1,
+                           task=current[w].task if current[w] else None, free_at=free_at[w])
+            for w in ("human", "robot")
+        }
+        state = CellState(
+            t=t,
+            done=frozenset(done),
+            remaining=tuple(remaining),
+            workers=workers,
+            failures=tuple(failures_seen),
+            round=n_round,
+            last_human_task=last_human_task,
+            in_progress=tuple(s.task for s in current.values() if s is not None),
+        )
+        t_wall = time.perf_counter()
+        decision = planner.decide(state)
+        latency_ms = (time.perf_counter() - t_wall) * 1e3 if record_latency else 0.0
+        rounds.append({
+            "round": n_round,
+            "t_s": round(t, 6),
+            "decision": [{"task": a.task, "worker": a.worker} for a in decision.assignments],
+            "preview": [{"task": a.task, "worker": a.worker} for a in decision.preview],
+            "cost": decision.cost,
+            "latency_ms": latency_ms,
+            "predicted_human": list(decision.predicted_human) if decision.predicted_human else None,
+        })
+        dispatched = _dispatch(product, decision.assignments, free, remaining, done, t, violations)
+        if cell.mode == "sequential" and len(dispatched) > 1:
+            violations.append(_violation("sequential", t, dispatched[1].task, dispatched[1].worker,
+                                         "two tasks dispatched at once in sequential mode; second ignored"))
+            dispatched = dispatched[:1]
+        for a in dispatched:
+            task = product.task(a.task)
+            w = a.worker
+            remaining.remove(task.id)
+            start = pos[w]
+            t1 = t + dist(start, task.position) / speed[w]
+            work = task.human_time if w == "human" else task.robot_time
+            outcome = "done"
+            if failures and w == "robot" and task.chance_of_failure is not None:
+                lo, hi = task.chance_of_failure
+                if rng.random() < rng.uniform(lo, hi):
+                    outcome = "failed"
+            seg = Segment(task.id, w, t, t1, t1 + work, start, task.position, outcome)
+            segments.append(seg)
+            current[w] = seg
+            free_at[w] = seg.t2
+            pos[w] = task.position
+        if not dispatched:
+            busy = [free_at[w] for w in current if current[w] is not None]
+            if not busy:
+                violations.append(_violation("stalled", t, None, None, "planner assigned nothing while the cell is idle"))
+                break
+            t = min(busy)
+
+    makespan = max((s.t2 for s in segments), default=0.0)
+    s_index, min_sep = _safety(product, segments, makespan, dt)
+    _separation_violations(product, segments, violations)
+    assignments = [
+        {"task": s.task, "worker": s.worker, "start_s": round(s.t0, 6), "end_s": round(s.t2, 6), "outcome": s.outcome}
+        for s in segments
+    ]
+    return EvalResult(
+        scenario=product.name,
+        planner=planner_id or getattr(planner, "id", type(planner).__name__),
+        seed=seed,
+        makespan_s=round(makespan, 6),
+        safety_index=round(s_index, 6),
+        assignments=assignments,
+        rounds=rounds,
+        violations=violations,
+        min_separation_m=round(min_sep, 6),
+        segments=segments,
+        finished=not remaining and all(c is None for c in current.values()),
+    )
+
+
+def _dispatch(product, assignments, free, remaining, done, t, violations) -> list[Assignment]:
+    """Keep the assignments that can start now; every other one is a violation."""
+    ok: list[Assignment] = []
+    used_workers: set[str] = set()
+    for a in assignments:
+        reason = None
+        if a.worker not in free or a.worker in used_workers:
+            reason = "worker is not free"
+        elif a.task not in remaining or any(a.task == b.task for b in ok):
+            reason = "task is not in the pool"
+        else:
+            task = product.task(a.task)
+            if not all(p in done for p in task.after):
+                reason = "precedence: " + ",".join(p for p in task.after if p not in done) + " not done"
+            elif not may_do(a.worker, task, product.cell):
+                kind = "unsafe" if a.worker == "human" else "ability"
+                violations.append(_violation(kind, t, a.task, a.worker, "task not allowed for this worker"))
+                continue
+        if reason:
+            violations.append(_violation("invalid", t, a.task, a.worker, reason))
+            continue
+        used_workers.add(a.worker)
+        ok.append(a)
+    return ok
+
+
+def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) -> np.ndarray:
+    """Sample a worker's piecewise-linear path (move, then hold) on ``grid``."""
+    ts = [0.0]
+    ps = [start]
+    for s in segments:
+        if s.worker != worker:
+            continue
+        ts += [s.t0, s.t1]
+        ps += [s.p0, s.p1]
+    ts_a = np.asarray(ts)
+    ps_a = np.asarray(ps, dtype=float)
+    return np.stack([np.interp(grid, ts_a, ps_a[:, k]) for k in range(3)], axis=1)
+
+
+def _safety(product: Product, segments: list[Segment], makespan: float, dt: float) -> tuple[float, float]:
+    if makespan <= 0:
+        return 0.0, math.inf
+    cell = product.cell
+    grid = np.arange(0.0, makespan, dt)
+    h = _track(segments, "human", cell.human_start, grid)
+    r = _track(segments, "robot", cell.robot_start, grid)
+    d = np.linalg.norm(h - r, axis=1)
+    sr = np.full(grid.shape, cell.sr1)
+    for s in segments:
+        if s.worker == "human" and product.task(s.task).rusted:
+            sr[(grid >= s.t1) & (grid < s.t2)] = cell.sr2
+    s_index = float(np.sum(sr / np.maximum(d, 1e-3)) * dt / makespan)
+    return s_index, float(d.min())
+
+
+def _separation_violations(product: Product, segments: list[Segment], violations: list[dict]) -> None:
+    cell = product.cell
+    hs = [s for s in segments if s.worker == "human"]
+    rs = [s for s in segments if s.worker == "robot"]
+    for h in hs:
+        sr = cell.sr2 if product.task(h.task).rusted else cell.sr1
+        for r in rs:
+            if min(h.t2, r.t2) > max(h.t1, r.t1) + 1e-9:
+                d = dist(h.p1, r.p1)
+                if d < sr:
+                    violations.append(_violation(
+                        "separation", max(h.t1, r.t1), h.task, "human",
+                        f"working {d:.3f} m from the robot at {r.task}, safety range {sr:.2f} m"))
+
+
+def run_planner(product: Product, planner_id: str, seed: int = 0, config: Mapping[str, Any] | None = None,
+                **kwargs: Any) -> EvalResult:
+    """Make, reset and evaluate a registered planner."""
+    from planner.registry import make
+
+    cfg = {"seed": seed, **(config or {})}
+    planner = make(planner_id, product, cfg)
+    return evaluate(product, planner, planner_id=planner_id, seed=seed, **kwargs)

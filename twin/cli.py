@@ -1,0 +1,182 @@
+"""The ``twin`` command line.
+
+Every command validates its input before doing work; bad input prints one
+line per problem on stderr and exits with status 2, never a traceback.
+Commands that belong to heavier rooms (the co-simulation, training, review)
+import them lazily so ``twin --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from planner.registry import PlannerError
+from twin.scenario import ScenarioError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="hrc-twin: digital twin of a human-robot collaborative disassembly cell.",
+    pretty_exceptions_enable=False,
+)
+console = Console()
+err = Console(stderr=True)
+
+
+class UsageError(Exception):
+    """Bad input detected by a command: one line, exit 2."""
+
+
+def fail(msg: str) -> None:
+    raise UsageError(msg)
+
+
+@app.command("scenarios")
+def scenarios_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table.")) -> None:
+    """List the shipped scenarios with task counts."""
+    from twin.scenario import load, shipped_names
+
+    rows = []
+    for name in shipped_names():
+        sc = load(name)
+        p = sc.product
+        rows.append({
+            "name": name,
+            "tasks": len(p.tasks),
+            "screws": sum(t.kind == "screw" for t in p.tasks),
+            "parts": sum(t.kind == "part" for t in p.tasks),
+            "hazardous": sum(t.hazardous for t in p.tasks),
+            "rusted": sum(t.rusted for t in p.tasks),
+            "mode": p.cell.mode,
+            "description": p.description,
+        })
+    if as_json:
+        print(json.dumps(rows, indent=2))
+        return
+    table = Table(title="shipped scenarios")
+    for col in ("name", "tasks", "screws", "parts", "hazardous", "rusted", "mode", "description"):
+        table.add_column(col)
+    for r in rows:
+        table.add_row(*(str(r[c]) for c in ("name", "tasks", "screws", "parts", "hazardous", "rusted", "mode",
+                                            "description")))
+    console.print(table)
+
+
+@app.command("validate")
+def validate_cmd(files: list[Path] = typer.Argument(..., help="Scenario TOML files.")) -> None:
+    """Check scenario files; one line per problem, exit 2 on any."""
+    from twin.scenario import load_many
+
+    scs = load_many([str(f) for f in files])
+    for sc in scs:
+        console.print(f"{sc.path}: ok ({len(sc.product.tasks)} tasks)")
+
+
+def _load_scenario(name: str):
+    from twin.scenario import load
+
+    return load(name)
+
+
+@app.command("plan")
+def plan_cmd(
+    scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
+    planner: str = typer.Option("greedy-v1", "--planner", "-p", help="Planner id (see `twin planners`)."),
+    seed: int = typer.Option(0, "--seed", help="Random seed."),
+    predictor: Optional[str] = typer.Option(None, "--predictor", help="Human predictor id: none, rule-v1, cnn-v1."),
+    horizon: Optional[int] = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
+    failures: bool = typer.Option(False, "--failures/--no-failures",
+                                  help="Draw robot failures from the scenario's chance_of_failure."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
+    from planner.evaluator import run_planner
+
+    sc = _load_scenario(scenario)
+    config: dict = {}
+    if predictor is not None:
+        config["predictor"] = predictor
+    if horizon is not None:
+        if horizon < 1:
+            fail(f"--horizon: must be >= 1, got {horizon}")
+        config["horizon"] = horizon
+    res = run_planner(sc.product, planner, seed=seed, config=config, failures=failures)
+    if as_json:
+        out = res.to_json()
+        out["scenario"] = sc.name
+        print(json.dumps(out, indent=2))
+        return
+    table = Table(title=f"{sc.name} / {planner} / seed {seed}")
+    for col in ("#", "task", "name", "worker", "start s", "end s", "outcome"):
+        table.add_column(col)
+    for i, a in enumerate(res.assignments, 1):
+        table.add_row(str(i), a["task"], sc.product.task(a["task"]).name, a["worker"], f"{a['start_s']:.2f}",
+                      f"{a['end_s']:.2f}", a["outcome"])
+    console.print(table)
+    console.print(f"makespan T = {res.makespan_s:.2f} s   safety index S = {res.safety_index:.4f}   "
+                  f"min separation = {res.min_separation_m:.3f} m   violations = {len(res.violations)}")
+    for v in res.violations:
+        console.print(f"  [red]violation[/red] {v['kind']} at {v['t_s']:.2f} s: task {v['task']} "
+                      f"{v['worker']}: {v['detail']}")
+
+
+@app.command("planners")
+def planners_cmd() -> None:
+    """List registered planner ids."""
+    from planner.registry import available_planners
+
+    for pid in available_planners():
+        print(pid)
+
+
+def _register_command_modules() -> None:
+    import importlib
+    import pkgutil
+
+    import twin.commands
+
+    for info in sorted(pkgutil.iter_modules(twin.commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"twin.commands.{info.name}")
+        if hasattr(module, "register"):
+            module.register(app)
+
+
+_register_command_modules()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run the app, turning known input errors into exit status 2."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except ScenarioError as exc:
+        for line in exc.problems:
+            print(line, file=sys.stderr)
+        return 2
+    except (PlannerError, UsageError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except typer.Exit as exc:
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # the CLI library's usage errors (bad option, missing argument)
+        if type(exc).__name__ == "Abort":
+            print("aborted", file=sys.stderr)
+            return 130
+        if hasattr(exc, "show") and hasattr(exc, "exit_code"):
+            exc.show()
+            return int(exc.exit_code) or 2
+        raise
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
