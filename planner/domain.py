@@ -174,6 +174,8 @@ class CellState:
 class Assignment:
     task: str
     worker: Worker
+    # Removal direction (003), where the planner chooses one.
+    direction: str | None = None
 
 
 @dataclass(frozen=True, slots=True)

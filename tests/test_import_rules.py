@@ -1,0 +1,47 @@
+"""The doors open inward: planner/ runs with no simulator, drivers/ never sees the twin."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+FORBIDDEN = {
+    "planner": {"mujoco", "fmpy", "can", "cantools", "mcap", "mcap_protobuf", "rerun", "pinocchio", "ruckig",
+                "twin", "drivers", "foxglove_schemas_protobuf"},
+    "drivers": {"twin", "planner"},
+}
+# torch and opencv only where the predictors live.
+PREDICTOR_ONLY = {"torch", "cv2"}
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name.split(".")[0]) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.append((node.lineno, node.module.split(".")[0]))
+    return out
+
+
+@pytest.mark.parametrize("room", sorted(FORBIDDEN))
+def test_room_imports(room: str) -> None:
+    bad = []
+    for path in sorted((ROOT / room).rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        for line, mod in _imports(path):
+            if mod in FORBIDDEN[room]:
+                bad.append(f"{rel}:{line}: imports {mod}")
+            if room == "planner" and mod in PREDICTOR_ONLY and "predictor" not in rel.parts:
+                bad.append(f"{rel}:{line}: imports {mod} outside planner/predictor/")
+    assert not bad, "\n".join(bad)
+
+
+def test_checker_catches_a_violation(tmp_path: Path) -> None:
+    f = tmp_path / "x.py"
+    f.write_text("import mujoco\nfrom twin.cli import app\n")
+    assert [m for _, m in _imports(f)] == ["mujoco", "twin"]
