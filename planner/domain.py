@@ -41,6 +41,8 @@ class Task:
     module: str = ""
     # 002: AND/OR alternatives, recycling value, complexity and ergonomics ratings.
     exclusive_with: tuple[str, ...] = ()
+    # 002 Eq. (9): OR precedence of the AND/OR graph -- at least one of these must be done first.
+    after_any: tuple[str, ...] = ()
     value: float = 0.0
     complexity: Mapping[str, str] = field(default_factory=dict)
     strain: Mapping[str, str] = field(default_factory=dict)
@@ -124,13 +126,40 @@ def may_do(worker: Worker, task: Task, cell: CellSpec) -> bool:
 
 
 def available(product: Product, done: frozenset[str], remaining: tuple[str, ...]) -> list[Task]:
-    """Tasks of ``remaining`` whose predecessors are all done (000 Eq. 7)."""
-    out = []
-    for tid in remaining:
-        t = product.task(tid)
-        if all(a in done for a in t.after):
-            out.append(t)
-    return out
+    """Tasks of ``remaining`` whose precedence is met (000 Eq. 7, 002 Eq. 9)."""
+    blocked = unreachable(product, done)
+    return [t for t in (product.task(tid) for tid in remaining) if t.id not in blocked and precedence_met(t, done)]
+
+
+def exclusive(a: Task, b: Task) -> bool:
+    """AND/OR alternatives (002 Eq. 16): doing one rules the other out. Symmetric."""
+    return b.id in a.exclusive_with or a.id in b.exclusive_with
+
+
+def unreachable(product: Product, done: frozenset[str] | set[str]) -> frozenset[str]:
+    """Tasks that can no longer be done once ``done`` is: an alternative of a done task (002 Eq. 16),
+    or blocked because an AND predecessor, or every OR predecessor, is itself unreachable."""
+    out = {t.id for t in product.tasks if t.id not in done
+           and any(exclusive(t, product.task(d)) for d in done)}
+    if not out:
+        return frozenset()
+    changed = True
+    while changed:
+        changed = False
+        for t in product.tasks:
+            if t.id in out or t.id in done:
+                continue
+            if any(a in out for a in t.after) or (t.after_any and all(a in out for a in t.after_any)):
+                out.add(t.id)
+                changed = True
+    return frozenset(out)
+
+
+def precedence_met(task: Task, done: frozenset[str] | set[str]) -> bool:
+    """AND precedence ``after`` (000 Eq. 7) and OR precedence ``after_any`` (002 Eq. 9)."""
+    if not all(a in done for a in task.after):
+        return False
+    return not task.after_any or any(a in done for a in task.after_any)
 
 
 @dataclass(frozen=True, slots=True)

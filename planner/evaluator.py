@@ -43,7 +43,10 @@ from planner.domain import (
     TaskFailed,
     Vec3,
     WorkerState,
+    exclusive,
     may_do,
+    precedence_met,
+    unreachable,
 )
 
 
@@ -148,6 +151,8 @@ def evaluate(
         for w in ("human", "robot"):
             if current[w] is not None and free_at[w] <= t + 1e-12:
                 finish(w)
+        if remaining and not any(current.values()) and _nothing_left(product, planner, remaining, done):
+            break
         if not remaining:
             if any(current.values()):
                 t = min(free_at[w] for w in current if current[w] is not None)
@@ -190,7 +195,8 @@ def evaluate(
             "latency_ms": latency_ms,
             "predicted_human": list(decision.predicted_human) if decision.predicted_human else None,
         })
-        dispatched = _dispatch(product, decision.assignments, free, remaining, done, t, violations)
+        dispatched = _dispatch(product, decision.assignments, free, remaining, done, t, violations,
+                               busy=[s.task for s in current.values() if s is not None])
         if cell.mode == "sequential" and len(dispatched) > 1:
             violations.append(_violation("sequential", t, dispatched[1].task, dispatched[1].worker,
                                          "two tasks dispatched at once in sequential mode; second ignored"))
@@ -237,11 +243,22 @@ def evaluate(
         violations=violations,
         min_separation_m=round(min_sep, 6),
         segments=segments,
-        finished=not remaining and all(c is None for c in current.values()),
+        finished=(not remaining or _nothing_left(product, planner, remaining, done))
+        and all(c is None for c in current.values()),
     )
 
 
-def _dispatch(product, assignments, free, remaining, done, t, violations) -> list[Assignment]:
+def _nothing_left(product: Product, planner: Planner, remaining: list[str], done: set[str]) -> bool:
+    """Only tasks that can no longer be done (AND/OR alternatives) or that a selective planner
+    declared excluded are left (002: a plan need not do every task)."""
+    left = set(remaining) - unreachable(product, done)
+    fn = getattr(planner, "excluded_tasks", None)
+    if left and fn is not None:
+        left -= set(fn())
+    return not left
+
+
+def _dispatch(product, assignments, free, remaining, done, t, violations, busy=()) -> list[Assignment]:
     """Keep the assignments that can start now; every other one is a violation."""
     ok: list[Assignment] = []
     used_workers: set[str] = set()
@@ -253,8 +270,13 @@ def _dispatch(product, assignments, free, remaining, done, t, violations) -> lis
             reason = "task is not in the pool"
         else:
             task = product.task(a.task)
-            if not all(p in done for p in task.after):
-                reason = "precedence: " + ",".join(p for p in task.after if p not in done) + " not done"
+            taken = [product.task(x) for x in (*done, *busy, *(b.task for b in ok))]
+            clash = next((x.id for x in taken if exclusive(task, x)), None)
+            if clash is not None:
+                reason = f"exclusive with {clash} (002 Eq. 16)"
+            elif not precedence_met(task, done):
+                missing = [p for p in task.after if p not in done] or [" or ".join(task.after_any)]
+                reason = "precedence: " + ",".join(missing) + " not done"
             elif not may_do(a.worker, task, product.cell):
                 kind = "unsafe" if a.worker == "human" else "ability"
                 violations.append(_violation(kind, t, a.task, a.worker, "task not allowed for this worker"))

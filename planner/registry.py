@@ -19,6 +19,12 @@ GROUP = "hrc_twin.planners"
 BUILTIN: dict[str, str] = {
     "greedy-v1": "planner.baselines:GreedyPlanner",
     "random-v1": "planner.baselines:RandomPlanner",
+    "rhc-v1": "planner.rhc:RHCPlanner",
+    "stackelberg-v1": "planner.stackelberg:StackelbergPlanner",
+    "nongame-v1": "planner.stackelberg:NonGamePlanner",
+    "fdsp-v1": "planner.fdsp:FDSPPlanner",
+    "mohgwo-v1": "planner.mohgwo.planner:MohgwoPlanner",
+    "fixed-plan-v1": "planner.fixed_plan:FixedPlanPlanner",
 }
 
 

@@ -95,9 +95,14 @@ def plan_cmd(
     failures: bool = typer.Option(False, "--failures/--no-failures",
                                   help="Draw robot failures from the scenario's chance_of_failure."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    pick: Optional[int] = typer.Option(None, "--pick", help="Front-producing planners: follow plan K of the front."),
+    prefer: Optional[str] = typer.Option(None, "--prefer",
+                                         help="Front-producing planners: pick by weights, e.g. profit=1,cost=1,time=1."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),
 ) -> None:
     """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
     from planner.evaluator import run_planner
+    from planner.registry import load_class
 
     sc = _load_scenario(scenario)
     config: dict = {}
@@ -107,6 +112,14 @@ def plan_cmd(
         if horizon < 1:
             fail(f"--horizon: must be >= 1, got {horizon}")
         config["horizon"] = horizon
+    if getattr(load_class(planner), "produces_front", False):
+        from twin.front import plan_front
+
+        plan_front(sc, planner, seed=seed, config=config, pick=pick, prefer=prefer, out=out, as_json=as_json,
+                   failures=failures)
+        return
+    if pick is not None or prefer is not None or out is not None:
+        fail(f"--pick/--prefer/--out: planner {planner!r} does not produce a Pareto front")
     res = run_planner(sc.product, planner, seed=seed, config=config, failures=failures)
     if as_json:
         out = res.to_json()
@@ -179,4 +192,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run through the imported module so the commands' exceptions are the ones main() catches.
+    from twin.cli import main as _main
+
+    sys.exit(_main())

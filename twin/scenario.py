@@ -152,6 +152,7 @@ TASK_FIELDS: dict[str, tuple[Any, bool]] = {
     "after": (_str_list, False),
     "module": (_str, False),
     "exclusive_with": (_str_list, False),
+    "after_any": (_str_list, False),
     "value": (lambda v: None if _num(v) and math.isfinite(v) else f"expected a finite number, got {v!r}", False),
     "complexity": (_str_table, False),
     "strain": (_str_table, False),
@@ -351,6 +352,9 @@ def from_dict(data: dict[str, Any], label: str = "<scenario>", path: Path | None
             for e in t.exclusive_with:
                 if e not in ids:
                     bad(t.id, "exclusive_with", f"unknown task id {e!r}")
+            for a in t.after_any:
+                if a not in ids or a == t.id:
+                    bad(t.id, "after_any", f"unknown task id {a!r}" if a not in ids else "a task cannot come after itself")
             for other in t.contacts:
                 if other not in ids:
                     bad(t.id, "contacts", f"unknown task id {other!r}")
@@ -392,6 +396,7 @@ def _make_task(rt: dict[str, Any], cell: CellSpec) -> Task:
         after=tuple(str(a) for a in rt.get("after", [])),
         module=rt.get("module", ""),
         exclusive_with=tuple(str(a) for a in rt.get("exclusive_with", [])),
+        after_any=tuple(str(a) for a in rt.get("after_any", [])),
         value=float(rt.get("value", 0.0)),
         complexity=dict(rt.get("complexity", {})),
         strain=dict(rt.get("strain", {})),

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from planner.base import NotApplicable
-from planner.domain import may_do
+from planner.domain import exclusive, may_do, unreachable
 from planner.evaluator import evaluate
 from planner.registry import available_planners, load_class
 from twin.scenario import load, shipped_names
@@ -32,17 +32,19 @@ def _run(planner_id: str, scenario: str, seed: int):
     return product, planner, evaluate(product, planner, planner_id=planner_id, seed=seed, record_latency=False)
 
 
-def _excluded(planner, product) -> set[str]:
-    """Tasks a selective planner legitimately leaves undone (AND/OR alternatives)."""
+def _excluded(planner, product, res) -> set[str]:
+    """Tasks legitimately left undone: AND/OR alternatives ruled out by what was done (002 Eq. 16),
+    and what a selective planner declared excluded."""
+    done = {a["task"] for a in res.assignments if a["outcome"] == "done"}
     fn = getattr(planner, "excluded_tasks", None)
-    return set(fn()) if fn else set()
+    return set(unreachable(product, done)) | (set(fn()) if fn else set())
 
 
 @pytest.mark.parametrize("scenario", shipped_names())
 @pytest.mark.parametrize("planner_id", available_planners())
 def test_conformance(planner_id: str, scenario: str) -> None:
     product, planner, res = _run(planner_id, scenario, SEEDS[0])
-    excluded = _excluded(planner, product)
+    excluded = _excluded(planner, product, res)
     kinds = [v["kind"] for v in res.violations]
     assert "unsafe" not in kinds, res.violations
     assert "ability" not in kinds, res.violations
@@ -53,6 +55,10 @@ def test_conformance(planner_id: str, scenario: str) -> None:
     assert len(done_order) == len(set(done_order))
     assert set(done_order) | excluded == set(product.ids), f"undone: {set(product.ids) - set(done_order) - excluded}"
     assert not (set(done_order) & excluded)
+    # Never both of two alternatives.
+    for i, a in enumerate(done_order):
+        for b in done_order[i + 1:]:
+            assert not exclusive(product.task(a), product.task(b)), f"{a} and {b} are alternatives"
     # Precedence (000 Eq. 7): a task starts only after its predecessors ended.
     end = {a["task"]: a["end_s"] for a in res.assignments if a["outcome"] == "done"}
     for a in res.assignments:
@@ -73,4 +79,4 @@ def test_conformance(planner_id: str, scenario: str) -> None:
 def test_other_seed_also_conforms(planner_id: str) -> None:
     product, planner, res = _run(planner_id, "hdd", SEEDS[1])
     assert not [v for v in res.violations if v["kind"] in ("unsafe", "ability", "invalid", "stalled")]
-    assert {a["task"] for a in res.assignments if a["outcome"] == "done"} | _excluded(planner, product) == set(product.ids)
+    assert {a["task"] for a in res.assignments if a["outcome"] == "done"} | _excluded(planner, product, res) == set(product.ids)

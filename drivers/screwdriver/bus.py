@@ -1,0 +1,125 @@
+"""Bus plumbing shared by the driver and the emulator: opening a bus, frame records, log writers.
+
+Bus kinds (python-can interfaces):
+
+- ``virtual``: in-process; every ``Bus`` on the same channel name sees the others' frames.
+- ``udp_multicast``: across processes and containers; ``channel`` is an IPv4 multicast group
+  (default ``239.74.163.2``, port 43113). The interface sets no multicast interface, so the
+  group must be routable (a private network namespace with a route on ``lo``, or a docker
+  network). Every sender receives its own frames back; driver and emulator drop their own ids.
+- ``socketcan``: a real ``can0`` or a ``vcan0``.
+
+Timestamps: the virtual bus stamps frames with wall time and udp_multicast with the receive
+time, so neither carries simulated time. Driver and emulator therefore stamp every frame they
+send or receive with the simulated time of the step that handled it; that stamp is what the
+in-memory :class:`FrameRecord` list and the log writers get.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import can
+
+BUS_KINDS = ("virtual", "udp_multicast", "socketcan")
+DEFAULT_CHANNELS = {"virtual": "sd0", "udp_multicast": "239.74.163.2", "socketcan": "vcan0"}
+DEFAULT_UDP_PORT = 43113
+
+Direction = Literal["tx", "rx"]
+
+
+class BusConfigError(ValueError):
+    """A bus that cannot be opened as configured (one line naming kind, channel and reason)."""
+
+
+@dataclass(frozen=True, slots=True)
+class FrameRecord:
+    """One frame as seen by one node: simulated time, id, payload, ``"tx"`` or ``"rx"``."""
+
+    t: float
+    id: int
+    data: bytes
+    direction: Direction
+
+    @property
+    def arbitration_id(self) -> int:
+        """The CAN id (python-can's name for it)."""
+        return self.id
+
+    @property
+    def name(self) -> str:
+        """DBC message name, ``""`` for an unknown id."""
+        from drivers.screwdriver.codec import message_name
+
+        return message_name(self.id)
+
+    @property
+    def signals(self) -> dict[str, float | int]:
+        """Decoded signals as plain numbers, ``{}`` for a frame the codec refuses."""
+        from drivers.screwdriver.codec import signals
+
+        return signals(self.id, self.data)
+
+
+def open_bus(kind: str, channel: str | None = None, *, port: int = DEFAULT_UDP_PORT, **kwargs: Any) -> can.BusABC:
+    """Open a python-can bus of one of :data:`BUS_KINDS`.
+
+    Args:
+        kind: ``virtual``, ``udp_multicast`` or ``socketcan``.
+        channel: virtual channel name, multicast group, or interface name; defaults per kind.
+        port: UDP port (udp_multicast only).
+        **kwargs: passed to ``can.Bus``.
+
+    Raises:
+        BusConfigError: unknown kind, or the interface refused to open.
+    """
+    if kind not in BUS_KINDS:
+        raise BusConfigError(f"bus kind {kind!r}: must be one of {', '.join(BUS_KINDS)}")
+    channel = channel or DEFAULT_CHANNELS[kind]
+    opts: dict[str, Any] = dict(kwargs)
+    if kind == "udp_multicast":
+        opts.setdefault("port", port)
+        opts.setdefault("hop_limit", 1)
+        opts.setdefault("fd", False)
+    try:
+        return can.Bus(interface=kind, channel=channel, **opts)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise BusConfigError(f"bus {kind}:{channel}: cannot open: {exc}") from exc
+
+
+def to_message(rec: FrameRecord, channel: str = "sd0") -> can.Message:
+    """A python-can message for a record, stamped with its simulated time."""
+    return can.Message(
+        timestamp=rec.t,
+        arbitration_id=rec.id,
+        is_extended_id=False,
+        data=rec.data,
+        is_rx=rec.direction == "rx",
+        channel=channel,
+    )
+
+
+class AttachedLog:
+    """A log writer attached to a node's listeners; ``close()`` detaches, flushes and closes it."""
+
+    def __init__(self, writer: can.Listener, listeners: list[can.Listener]) -> None:
+        self.writer = writer
+        self._listeners = listeners
+        listeners.append(writer)
+
+    def close(self) -> None:
+        if self.writer in self._listeners:
+            self._listeners.remove(self.writer)
+            self.writer.stop()
+
+
+def frame_logger(path: str | Path) -> can.Listener:
+    """A python-can writer for ``path``: ``.log`` = candump -L format, ``.asc`` = Vector ASC, ``.blf`` ...
+
+    Pass it in ``listeners=`` of the driver or the emulator; both call it with one message per
+    frame, stamped with simulated time. ``cantools decode screwdriver.dbc < file.log`` reads the
+    ``.log`` output. Call ``stop()`` to flush and close.
+    """
+    return can.Logger(str(path))

@@ -1,0 +1,99 @@
+/*
+ * Behaviour model of the human operator's hand (no FMI types in here).
+ *
+ * Everything the model needs lives in one plain struct without pointers, so a
+ * snapshot is a memcpy and a serialised state is its bytes.  See README.md for
+ * the equations and the papers they come from.
+ */
+#ifndef HUMAN_MOTION_MODEL_H
+#define HUMAN_MOTION_MODEL_H
+
+#include <stdint.h>
+
+#include "prng.h"
+
+/* Activity of the hand; the FMI output `state` is derived from it. */
+typedef enum {
+    PHASE_IDLE = 0,    /* resting at a stand-by point            -> state 0 */
+    PHASE_REACH = 1,   /* min-jerk move to the task              -> state 1 */
+    PHASE_WORK = 2,    /* disassembling at the task              -> state 2 */
+    PHASE_DRIFT = 3,   /* task finished, drifting to stand-by    -> state 3 */
+    PHASE_RETREAT = 4  /* commanded (2) move to stand-by         -> state 1 */
+} Phase;
+
+/* 001 Table 1 human states as exposed by the `state` output. */
+enum { STATE_STANDBY = 0, STATE_MOVING = 1, STATE_DISASSEMBLING = 2, STATE_FINISHED = 3 };
+
+/* Which 000 Sec. III-A rule chose the last stand-by direction. */
+enum { RULE_NONE = 0, RULE_AWAY_FROM_ROBOT = 1, RULE_TOWARD_HINT = 2, RULE_NO_TASKS_LEFT = 3 };
+
+typedef struct {
+    /* ---- parameters (fixed after initialisation) ---- */
+    double hand_speed;             /* m/s, mean speed of a reach (001 Table 6) */
+    double x0, y0, z0;             /* m, initial hand position */
+    double sr1, sr2;               /* m, safety ranges (001 Eq. 1, Table 6) */
+    double comfort_distance;       /* m, robot closer than this -> move away (000 Case I) */
+    double standby_distance;       /* m, nominal length of the stand-by drift */
+    double standby_lift;           /* m, the hand rises this much off the part while drifting */
+    double direction_noise;        /* rad, std of the stand-by heading noise */
+    double offscript_probability;  /* chance that a stand-by move ignores the rules */
+    double work_time_sigma;        /* lognormal sigma of the work duration */
+    double standby_distance_sigma; /* lognormal sigma of the stand-by distance */
+    double speed_sigma;            /* lognormal sigma of the per-move speed */
+    double ws_min[3], ws_max[3];   /* m, workspace box the hand never leaves */
+    int32_t seed;
+
+    /* ---- inputs (latest values set by the master) ---- */
+    double target[3];
+    double work_time;
+    double robot[3];
+    double hint[2];
+    int32_t command;
+    int32_t condition;
+
+    /* ---- outputs ---- */
+    double hand[3];
+    double hand_speed_now;
+    double safety_range;
+    double standby[3];
+    int32_t state;
+    int32_t tasks_done;
+    int32_t standby_direction;
+    int32_t standby_intended;
+    int32_t standby_count;
+    int32_t standby_offscript;
+    int32_t standby_rule;
+
+    /* ---- internal state ---- */
+    double time;                   /* s, end of the last completed step */
+    int32_t phase;
+    int32_t prev_command;
+    double task_target[3];         /* target latched when the task started */
+    int32_t task_rusted;
+    double task_work;              /* s, drawn work duration of the task */
+    double move_t0, move_T;        /* s, start time and duration of the current move */
+    double move_goal[3];
+    double coef[3][6];             /* quintic coefficients per axis in tau = t - move_t0 */
+    double work_end;               /* s, absolute time the work phase ends */
+    double vel[3], acc[3];         /* m/s, m/s^2 at `time` (for smooth retargeting) */
+    Prng rng;
+} Model;
+
+/* Sets every parameter and input to its documented default. */
+void model_defaults(Model *m);
+
+/* Checks the parameters; returns NULL when valid, else a static message. */
+const char *model_check_parameters(const Model *m);
+
+/* Seeds the generator and puts the hand at (x0, y0, z0), stand-by. */
+void model_initialize(Model *m, double start_time);
+
+/* Advances from t to t + h, handling every event inside the interval.
+ * Inputs are sampled at t (zero-order hold). */
+void model_step(Model *m, double t, double h);
+
+/* Sector 0..7 of a heading: sector k covers [k*45-22.5, k*45+22.5) deg,
+ * counter-clockwise from world +x (000 Fig. 5b). */
+int32_t model_sector(double angle_rad);
+
+#endif

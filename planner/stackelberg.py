@@ -1,0 +1,468 @@
+"""Stackelberg human-leader / cobot-follower planner and the non-game baseline (001).
+
+``stackelberg-v1`` builds, in every round, the game of 001 Sec. 3.2: the
+human's action set A_h and the cobot's A_c, the utilities U_h (Eq. 4-8) and
+U_c (Eq. 9-11) for every joint action, and the leader/follower equilibrium
+of steps 1-3 (Eq. 2-3). ``nongame-v1`` lets each side maximise its own
+utility over all joint actions, Eq. (21)-(24), and combines the two picks.
+
+Readings of the paper (where it leaves things open):
+
+* Actions. A free worker may remove any available task it is allowed to do
+  (the cobot: normal screws only, ``robot_able``, and inside
+  ``cell.working_range``, an annulus around the base measured in the table
+  plane, 001 Fig. 1), or stand by. A worker with nothing left it may ever do
+  has the single action *end*; a busy worker has the single action
+  *continue* (the evaluator and the twin never interrupt a running task).
+* States (Table 1) and continuity (Tables 3-4, "from" column to "to" row).
+  A free worker is in standby (it waits for its next job), so its actions
+  move it from ``sta`` to ``mov`` (target elsewhere), ``rep`` (cobot, target
+  within ``rep_radius``: fine-tuning only), ``dis`` (target where it stands),
+  ``sta`` (stand by) or ``end``. A busy worker stays in ``mov`` or ``dis``.
+  A free worker whose tool already sits on an available task (001 Case 4:
+  "the cobot is disassembling S2", modelled by starting the cobot there) is
+  in ``dis`` on it: continuing scores ``dis -> dis``, leaving it
+  ``dis -> mov``, and the other worker may not take that task. Transitions
+  the tables leave blank score -1 (like abandoning).
+* Distances. D_{h-i/c-j} is the distance between the positions where the two
+  will work (or stand); D_{h-i}, D_{c-j} the travel to the target (0 for
+  standby/continue/end). Each min-max normalisation is over the whole action
+  set (Eq. 4, 5, 10); a set with max = min gives 0.
+* Penalties. Eq. (6) applies to every non-rusted task the human takes; Eq.
+  (7) takes U_{c-state} of the cobot's action in the same joint action, so a
+  human choice that leaves the cobot idle (``sta -> sta``, -1) is penalised.
+* Constraint 1 (separation above SR1/SR2 of Eq. 1) is imposed on joint
+  actions in which *both* work (task or continue): the human's safety range
+  is SR2 while on a rusted screw, SR1 otherwise. A joint action with an idle
+  member is always admissible, so an equilibrium always exists.
+* Giving up. With ``config["give_up"] = True`` both workers may stand by
+  while the cell is idle; the evaluator then records a stalled run -- the
+  "incomplete disassembly" of 001 Sec. 5.2.2.2. By default (False) that
+  joint action is excluded whenever another one is admissible.
+* Sequential cells (one worker at a time): only joint actions in which
+  exactly one worker works are admissible, and that worker's task is the one
+  assignment of the round.
+* Non-game (Eq. 23-24): each side maximises its own utility "regardless of
+  the other's action" (Sec. 5.1.2), so constraint 1 is not imposed and the
+  cobot may end up inside the human's safety range (Table 7); the safety
+  *utilities* still count. If both pick the same task, the human keeps it and
+  the cobot takes its best action among the others. Where the two picks would
+  leave an idle cell idle, or give a sequential cell two tasks, the human's
+  own joint action (a_{h-k}, a_{c-k}) is used instead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from planner.base import NotApplicable, PlannerBase
+from planner.domain import (
+    Assignment,
+    CellSpec,
+    CellState,
+    Decision,
+    Product,
+    Task,
+    Vec3,
+    available,
+    human_may_do,
+    robot_may_do,
+)
+
+# 001 Table 9, solution n.1 (the smallest T of the paper's front): the default weights.
+DEFAULT_WEIGHTS: dict[str, tuple[float, ...]] = {
+    "w_h": (0.209, 0.309, 0.336, 0.146),
+    "w_c": (0.180, 0.230, 0.590),
+}
+
+# Memoised round geometries per planner instance (see ``StackelbergPlanner.geometry``).
+CACHE_SIZE = 50_000
+
+# 001 Table 3: U_{h-state}, keyed (from, to). Missing pairs cannot occur here.
+HUMAN_STATE: dict[tuple[str, str], float] = {
+    ("mov", "mov"): 0.0, ("sta", "mov"): 1.0, ("dis", "mov"): -1.0,
+    ("sta", "sta"): -1.0,
+    ("sta", "dis"): 1.0, ("dis", "dis"): 1.0,
+    ("mov", "end"): 0.0, ("sta", "end"): 0.0, ("dis", "end"): -1.0, ("end", "end"): 0.0,
+}
+
+# 001 Table 4: U_{c-state}, keyed (from, to).
+COBOT_STATE: dict[tuple[str, str], float] = {
+    ("mov", "mov"): 0.0, ("sta", "mov"): 1.0, ("dis", "mov"): -1.0, ("rep", "mov"): -0.5,
+    ("sta", "sta"): -1.0,
+    ("sta", "dis"): 1.0, ("dis", "dis"): 1.0,
+    ("sta", "rep"): 1.0, ("rep", "rep"): 0.5,
+    ("mov", "end"): 0.0, ("sta", "end"): 0.0, ("dis", "end"): -1.0, ("rep", "end"): -0.5, ("end", "end"): 0.0,
+}
+
+
+def _state(table: Mapping[tuple[str, str], float], now: str, to: str) -> float:
+    """Tables 3-4; a transition the tables leave blank (e.g. ``dis -> sta``) scores -1, as abandoning does."""
+    return table.get((now, to), -1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Action:
+    """One worker's action in a round: ``kind`` is task, standby, continue or end."""
+
+    kind: str
+    task: str | None
+    position: Vec3
+    travel: float
+    state: float
+    rusted: bool = False
+
+    @property
+    def works(self) -> bool:
+        return self.kind in ("task", "continue")
+
+
+@dataclass(frozen=True)
+class Game:
+    """The round's normal-form game: actions and utility matrices (rows human, columns cobot)."""
+
+    human: tuple[Action, ...]
+    cobot: tuple[Action, ...]
+    u_h: np.ndarray
+    u_c: np.ndarray
+    u_h_nongame: np.ndarray
+    admissible: np.ndarray
+    distance: np.ndarray
+
+
+def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
+    """``config["weights"] = {"w_h": [4], "w_c": [3]}``, each non-negative and summing to 1."""
+    raw = config.get("weights") or {}
+    w_h = np.asarray(raw.get("w_h", DEFAULT_WEIGHTS["w_h"]), dtype=float)
+    w_c = np.asarray(raw.get("w_c", DEFAULT_WEIGHTS["w_c"]), dtype=float)
+    for name, w, n in (("w_h", w_h, 4), ("w_c", w_c, 3)):
+        if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < -1e-9):
+            raise ValueError(f"weights.{name}: expected {n} non-negative numbers, got {list(w)}")
+        if abs(w.sum() - 1.0) > 1e-6:
+            raise ValueError(f"weights.{name}: must sum to 1 (001 Eq. 8/11), got {w.sum():.6f}")
+    return w_h, w_c
+
+
+def in_working_range(task: Task, cell: CellSpec) -> bool:
+    """001 Fig. 1: the cobot reaches an annulus around its base (radius in the table plane)."""
+    r = math.hypot(task.position[0] - cell.robot_base[0], task.position[1] - cell.robot_base[1])
+    lo, hi = cell.working_range
+    return lo - 1e-9 <= r <= hi + 1e-9
+
+
+def cobot_can(task: Task, cell: CellSpec) -> bool:
+    return robot_may_do(task, cell) and in_working_range(task, cell)
+
+
+def _minmax(x: np.ndarray) -> np.ndarray:
+    lo, hi = x.min(), x.max()
+    if hi - lo < 1e-12:
+        return np.zeros_like(x)
+    return (x - lo) / (hi - lo)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The weight-free part of a round's game: actions, normalised terms and admissibility.
+
+    It depends only on the cell state, so a planner can reuse it across
+    episodes that differ only in their weights (the PSO-Pareto inner loop).
+    """
+
+    human: tuple[Action, ...]
+    cobot: tuple[Action, ...]
+    distance: np.ndarray
+    u_safety: np.ndarray
+    h_eff: np.ndarray
+    c_eff: np.ndarray
+    h_state: np.ndarray
+    c_state: np.ndarray
+    penalty: np.ndarray
+    admissible: np.ndarray
+    progress: np.ndarray
+    admissible_progress: np.ndarray
+
+    def game(self, w_h: np.ndarray, w_c: np.ndarray, *, allow_idle: bool = True) -> Game:
+        """Weighted utilities, 001 Eq. (8), (11), (21)."""
+        u_h_ng = w_h[0] * self.u_safety + (w_h[1] * self.h_eff + w_h[2] * self.h_state)[:, None]   # Eq. (21)
+        u_h = u_h_ng + w_h[3] * self.penalty                                                     # Eq. (8)
+        u_c = w_c[0] * self.u_safety + (w_c[1] * self.c_eff + w_c[2] * self.c_state)[None, :]    # Eq. (11)
+        ok = self.admissible if allow_idle else self.admissible_progress
+        return Game(self.human, self.cobot, u_h, u_c, u_h_ng, ok, self.distance)
+
+    def solve(self, w_h: np.ndarray, w_c: np.ndarray, *, allow_idle: bool = True) -> tuple[int, int, float, float]:
+        """``stackelberg(self.game(...))`` without building the full U_h matrix: (i', j', U_h, U_c).
+
+        The same arithmetic in the same order, so ties break identically.
+        """
+        ok = self.admissible if allow_idle else self.admissible_progress
+        u_c = w_c[0] * self.u_safety + (w_c[1] * self.c_eff + w_c[2] * self.c_state)[None, :]
+        resp = np.where(ok, u_c, -np.inf).argmax(axis=1)                   # step 1
+        rows = np.arange(len(resp))
+        has = ok[rows, resp]
+        if not has.any():
+            raise RuntimeError("no admissible joint action")
+        u_lead = (w_h[0] * self.u_safety[rows, resp] + (w_h[1] * self.h_eff + w_h[2] * self.h_state)) \
+            + w_h[3] * self.penalty[rows, resp]
+        i = int(np.where(has, u_lead, -np.inf).argmax())                    # step 2
+        j = int(resp[i])
+        return i, j, float(u_lead[i]), float(u_c[i, j])
+
+
+def build_geometry(
+    human: Sequence[Action],
+    cobot: Sequence[Action],
+    cell: CellSpec,
+    *,
+    sequential: bool = False,
+    separation: bool = True,
+) -> Geometry:
+    """Normalised utility terms (001 Eq. 4-7, 9-10, Tables 3-4) and constraint 1 for every joint action."""
+    # Per action: x, y, z, travel, state, is-task, works, rusted.
+    H = np.array([(*a.position, a.travel, a.state, a.kind == "task", a.works, a.rusted) for a in human], float)
+    C = np.array([(*a.position, a.travel, a.state, a.kind == "task", a.works, a.rusted) for a in cobot], float)
+    diff = H[:, None, :3] - C[None, :, :3]
+    d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+    u_safety = _minmax(d)                                             # 001 Eq. (4) = Eq. (9)
+    h_eff = -_minmax(H[:, 3])                                         # 001 Eq. (5)
+    c_eff = -_minmax(C[:, 3])                                         # 001 Eq. (10)
+    s_h, s_c = H[:, 4], C[:, 4]                                       # 001 Tables 3-4
+    task_h, task_c = H[:, 5] > 0, C[:, 5] > 0
+    works_h, works_c = H[:, 6] > 0, C[:, 6] > 0
+    pen1 = np.where(task_h & (H[:, 7] == 0), -1.0, 0.0)               # 001 Eq. (6)
+    pen2 = np.minimum(s_c, 0.0)                                       # 001 Eq. (7)
+    penalty = 0.5 * pen1[:, None] + 0.5 * pen2[None, :]               # 001 Eq. (8), last term
+    if separation:
+        sr = np.where((H[:, 7] > 0) & works_h, cell.sr2, cell.sr1)   # 001 Eq. (1)
+        ok = ~(works_h[:, None] & works_c[None, :]) | (d > sr[:, None])  # 001 Sec. 3.2 constraint 1
+    else:
+        ok = np.ones(d.shape, dtype=bool)
+    cobot_tasks = {a.task: j for j, a in enumerate(cobot) if a.kind == "task"}
+    for i, a in enumerate(human):
+        if a.kind == "task" and a.task in cobot_tasks:
+            ok[i, cobot_tasks[a.task]] = False                        # one task, one worker
+    if sequential:
+        one = task_h[:, None] ^ task_c[None, :]
+        ok &= one & ~(task_h[:, None] & works_c[None, :]) & ~(works_h[:, None] & task_c[None, :])
+    progress = (task_h | works_h)[:, None] | (task_c | works_c)[None, :]
+    ok_progress = ok & progress if np.any(ok & progress) else ok
+    return Geometry(tuple(human), tuple(cobot), d, u_safety, h_eff, c_eff, s_h, s_c, penalty, ok, progress,
+                    ok_progress)
+
+
+def build_game(
+    human: Sequence[Action],
+    cobot: Sequence[Action],
+    w_h: np.ndarray,
+    w_c: np.ndarray,
+    cell: CellSpec,
+    *,
+    sequential: bool = False,
+    allow_idle: bool = True,
+    separation: bool = True,
+) -> Game:
+    """Utilities of every joint action (001 Eq. 4-11, 21) and which joint actions are admissible."""
+    geo = build_geometry(human, cobot, cell, sequential=sequential, separation=separation)
+    return geo.game(np.asarray(w_h, float), np.asarray(w_c, float), allow_idle=allow_idle)
+
+
+def stackelberg(game: Game) -> tuple[int, int, np.ndarray]:
+    """001 Sec. 3.2 steps 1-3: follower best responses, then the leader's best; ties go to the lower index.
+
+    Returns ``(i', j'_{i'}, responses)`` where ``responses[i]`` is the cobot's best
+    response j'_i to the human's action i (-1 where i has no admissible response).
+    """
+    ok = game.admissible
+    u_c = np.where(ok, game.u_c, -np.inf)
+    resp = np.argmax(u_c, axis=1)                                     # step 1
+    has = ok[np.arange(len(resp)), resp]
+    resp = np.where(has, resp, -1)
+    lead = np.where(has, game.u_h[np.arange(len(resp)), np.maximum(resp, 0)], -np.inf)
+    if not np.any(has):
+        raise RuntimeError("no admissible joint action")
+    i = int(np.argmax(lead))                                          # step 2
+    return i, int(resp[i]), resp                                      # step 3: Eq. (2)-(3)
+
+
+def nongame(game: Game, *, sequential: bool = False, idle_cell: bool = False) -> tuple[int, int]:
+    """001 Eq. (23)-(24): each side's own argmax over joint actions; the pair (a_{h-k}, a_{c-l})."""
+    ok = game.admissible
+    if not np.any(ok):
+        raise RuntimeError("no admissible joint action")
+    uh = np.where(ok, game.u_h_nongame, -np.inf)
+    k, c_k = (int(x) for x in np.unravel_index(int(np.argmax(uh)), uh.shape))   # Eq. (23)
+    uc = np.where(ok, game.u_c, -np.inf)
+    ah = game.human[k]
+    if ah.kind == "task":
+        clash = np.array([a.kind == "task" and a.task == ah.task for a in game.cobot])
+        uc[:, clash] = -np.inf
+    if not np.any(np.isfinite(uc)):
+        return k, c_k
+    l_ = int(np.unravel_index(int(np.argmax(uc)), uc.shape)[1])                 # Eq. (24)
+    n_tasks = (ah.kind == "task") + (game.cobot[l_].kind == "task")
+    if (sequential and n_tasks != 1) or (idle_cell and n_tasks == 0):
+        return k, c_k
+    return k, l_
+
+
+class StackelbergPlanner(PlannerBase):
+    """``stackelberg-v1``: human leader, cobot follower (001 Sec. 3); see the module docstring.
+
+    Configuration: ``weights`` (``{"w_h": [4], "w_c": [3]}``, default 001 Table 9
+    n.1), ``give_up`` (default False), ``rep_radius`` in m (default 0.01).
+    """
+
+    id = "stackelberg-v1"
+    separation = True
+
+    def reset(self, product: Product, config: Mapping[str, Any] | None = None) -> None:
+        super().reset(product, config)
+        try:
+            self.w_h, self.w_c = parse_weights(self.config)
+        except ValueError as exc:
+            raise ValueError(f"{self.id}: {exc}") from None
+        self.give_up = bool(self.config.get("give_up", False))
+        rep_radius = float(self.config.get("rep_radius", 0.01))
+        # The geometry cache survives a reset with the same product (new weights only).
+        if getattr(self, "_cache_for", None) != (id(product), rep_radius):
+            self._cache: dict[tuple, Geometry] = {}
+            self._cache_for = (id(product), rep_radius)
+            self._cache_product = product  # keeps id(product) from being reused while cached
+        self.rep_radius = rep_radius
+        cell = product.cell
+        self._cobot_ok = {t.id: cobot_can(t, cell) for t in product.tasks}
+        self._human_ok = {t.id: human_may_do(t) for t in product.tasks}
+        nobody = [t.id for t in product.tasks if not self._cobot_ok[t.id] and not self._human_ok[t.id]]
+        if nobody:
+            raise NotApplicable(f"tasks {', '.join(nobody)} are hazardous for the human and outside the "
+                                "cobot's abilities or working range")
+
+    # --- action sets ------------------------------------------------------------------
+
+    def _busy_action(self, worker: str, state: CellState) -> Action:
+        ws = state.workers[worker]
+        task = self.product.task(ws.task) if ws.task else None
+        work = 0.0 if task is None else (task.human_time if worker == "human" else task.robot_time)
+        moving = state.t < ws.free_at - work - 1e-9
+        table = HUMAN_STATE if worker == "human" else COBOT_STATE
+        now = "mov" if moving else "dis"
+        return Action("continue", ws.task, ws.position, 0.0, table[(now, now)],
+                      rusted=bool(task and task.rusted))
+
+    def _engaged(self, worker: str, state: CellState, pool: list[Task]) -> str | None:
+        """An available task the free worker's tool already sits on (it is disassembling it)."""
+        here = state.workers[worker].position
+        allowed = self._human_ok if worker == "human" else self._cobot_ok
+        for t in pool:
+            if allowed[t.id] and math.dist(here, t.position) < 1e-9:
+                return t.id
+        return None
+
+    def _free_actions(self, worker: str, state: CellState, pool: list[Task], reserved: str | None) -> list[Action]:
+        ws = state.workers[worker]
+        here = ws.position
+        allowed = self._human_ok if worker == "human" else self._cobot_ok
+        table = HUMAN_STATE if worker == "human" else COBOT_STATE
+        engaged = self._engaged(worker, state, pool)
+        now = "dis" if engaged else "sta"
+        if not any(allowed[tid] for tid in state.remaining):
+            return [Action("end", None, here, 0.0, _state(table, now, "end"))]
+        out = []
+        for t in pool:
+            if not allowed[t.id] or t.id == reserved:
+                continue
+            d = math.dist(here, t.position)
+            if d < 1e-9:
+                to = "dis"
+            elif worker == "robot" and d <= self.rep_radius:
+                to = "rep"
+            else:
+                to = "mov"
+            out.append(Action("task", t.id, t.position, d, _state(table, now, to), rusted=t.rusted))
+        out.append(Action("standby", None, here, 0.0, _state(table, now, "sta")))
+        return out
+
+    def _key(self, state: CellState) -> tuple:
+        parts: list[Any] = [state.done, state.remaining]
+        for w in ("human", "robot"):
+            ws = state.workers[w]
+            moving = False
+            if ws.busy and ws.task:
+                t = self.product.task(ws.task)
+                moving = state.t < ws.free_at - (t.human_time if w == "human" else t.robot_time) - 1e-9
+            parts.append((ws.busy, ws.position, ws.task, moving))
+        return tuple(parts)
+
+    def geometry(self, state: CellState) -> Geometry:
+        """The weight-free part of the round's game, memoised on the cell state."""
+        key = self._key(state)
+        geo = self._cache.get(key)
+        if geo is None:
+            geo = self._build_geometry(state)
+            if len(self._cache) >= CACHE_SIZE:
+                self._cache.clear()
+            self._cache[key] = geo
+        return geo
+
+    def game(self, state: CellState) -> Game:
+        """The round's game (exposed for tests and reports)."""
+        both_free = not state.workers["human"].busy and not state.workers["robot"].busy
+        self._idle_cell = both_free and not self.give_up
+        return self.geometry(state).game(self.w_h, self.w_c, allow_idle=self.give_up or not both_free)
+
+    def _build_geometry(self, state: CellState) -> Geometry:
+        pool = available(self.product, state.done, state.remaining)
+        acts = {}
+        for w, other in (("human", "robot"), ("robot", "human")):
+            if state.workers[w].busy:
+                acts[w] = [self._busy_action(w, state)]
+            else:
+                reserved = None if state.workers[other].busy else self._engaged(other, state, pool)
+                acts[w] = self._free_actions(w, state, pool, reserved)
+        return build_geometry(acts["human"], acts["robot"], self.product.cell,
+                              sequential=self.product.cell.mode == "sequential", separation=self.separation)
+
+    def _solve(self, state: CellState) -> tuple[Geometry, int, int, float, float]:
+        both_free = not state.workers["human"].busy and not state.workers["robot"].busy
+        geo = self.geometry(state)
+        i, j, u_h, u_c = geo.solve(self.w_h, self.w_c, allow_idle=self.give_up or not both_free)
+        return geo, i, j, u_h, u_c
+
+    def decide(self, state: CellState) -> Decision:
+        geo, i, j, u_h, u_c = self._solve(state)
+        ah, ac = geo.human[i], geo.cobot[j]
+        out = []
+        if ah.kind == "task" and not state.workers["human"].busy:
+            out.append(Assignment(ah.task, "human"))
+        if ac.kind == "task" and not state.workers["robot"].busy:
+            out.append(Assignment(ac.task, "robot"))
+        return Decision(
+            tuple(out),
+            predicted_human=tuple(ah.position),  # type: ignore[arg-type]
+            cost=-u_h,
+            scores={"u_h": u_h, "u_c": u_c, "d_hc_m": float(geo.distance[i, j]),
+                    "n_human_actions": float(len(geo.human)), "n_cobot_actions": float(len(geo.cobot))},
+            note=f"human {ah.kind} {ah.task or ''}, cobot {ac.kind} {ac.task or ''}".strip(),
+        )
+
+    @classmethod
+    def conformance_config(cls, product: Product, seed: int) -> dict:
+        return {"weights": {k: list(v) for k, v in DEFAULT_WEIGHTS.items()}}
+
+
+class NonGamePlanner(StackelbergPlanner):
+    """``nongame-v1``: each side maximises its own utility, 001 Eq. (21)-(24)."""
+
+    id = "nongame-v1"
+
+    separation = False
+
+    def _solve(self, state: CellState) -> tuple[Geometry, int, int, float, float]:
+        g = self.game(state)
+        i, j = nongame(g, sequential=self.product.cell.mode == "sequential", idle_cell=self._idle_cell)
+        return self.geometry(state), i, j, float(g.u_h_nongame[i, j]), float(g.u_c[i, j])

@@ -1,0 +1,138 @@
+"""End-to-end co-simulation: MuJoCo cell + human FMU + CAN screwdriver, checked from the logs alone."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from planner.domain import may_do
+from twin.metrics import deterministic_view
+from twin.orchestrator import Twin, TwinConfig
+from twin.scenario import load
+
+sys.path.insert(0, str(Path(__file__).parent))
+from mcap_log import events, messages, metadata  # noqa: E402
+
+RERUN = Path(sys.executable).parent / "rerun"
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _run(scenario: str, out: Path | None, seed: int = 0, **kw) -> dict:
+    sc = load(scenario)
+    return Twin(sc, TwinConfig(seed=seed, **kw), out_dir=out, run_id=f"{scenario}-test").run()
+
+
+@pytest.fixture(scope="module")
+def toybox_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("toybox")
+    return out, _run("toybox", out)
+
+
+@pytest.fixture(scope="module")
+def hdd_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("hdd")
+    return out, _run("hdd", out, rerun=False)
+
+
+def _check_invariants_from_mcap(path: Path, scenario: str) -> None:
+    product = load(scenario).product
+    evs = events(path)
+    started = {}
+    finished: dict[str, float] = {}
+    for e in evs:
+        if e["kind"] == "task_started":
+            task = product.task(e["task"])
+            # Never a hazardous task to the human; never a rusted screw to the cobot.
+            assert may_do(e["worker"], task, product.cell), e
+            for p in task.after:  # precedence (000 Eq. 7)
+                assert p in finished and finished[p] <= e["t_s"] + 1e-9, (e, p)
+            started[e["task"]] = e
+        elif e["kind"] == "task_finished":
+            finished[e["task"]] = e["t_s"]
+        elif e["kind"] == "violation":
+            pytest.fail(f"violation in the log: {e}")
+    assert set(finished) == set(product.ids), "every task done"
+    assert evs[-1]["kind"] == "run_finished" and not evs[-1]["interrupted"]
+
+
+def test_toybox_end_to_end(toybox_run) -> None:
+    out, summary = toybox_run
+    assert summary["finished"] and summary["tasks_done"] == 7
+    assert summary["unsafe_assignments"] == 0 and summary["violations"] == []
+    _check_invariants_from_mcap(out / "run.mcap", "toybox")
+    # Screw 7 is unsafe: done by the robot, over CAN.
+    assert [a["worker"] for a in summary["assignments"] if a["task"] == "7"] == ["robot"]
+    can = [json.loads(d) for _, _, d in messages(out / "run.mcap", ["/can"])]
+    assert any(f["name"] == "SD_Command" and f["direction"] == "tx" for f in can)
+    assert (out / "can.log").stat().st_size > 0
+
+
+def test_hdd_end_to_end(hdd_run) -> None:
+    out, summary = hdd_run
+    assert summary["finished"] and summary["tasks_done"] == 14
+    _check_invariants_from_mcap(out / "run.mcap", "hdd")
+    assert [a["worker"] for a in summary["assignments"] if a["task"] == "2"] == ["robot"]
+
+
+def test_summary_keys(toybox_run) -> None:
+    _, s = toybox_run
+    for key in ("scenario", "planner", "seed", "makespan_s", "safety_index", "assignments", "rounds", "violations",
+                "min_separation_m", "protective_stops", "time_in_stop_s", "unsafe_assignments", "idle_time_s",
+                "hand_path_length_m", "prediction_error_m", "planner_latency_ms", "rtf", "interrupted"):
+        assert key in s
+    assert s["interrupted"] is False and s["rtf"] > 0
+    assert set(s["assignments"][0]) >= {"task", "worker", "start_s", "end_s", "outcome"}
+
+
+def test_independent_readers_accept_files(toybox_run) -> None:
+    out, _ = toybox_run
+    env = {**os.environ, "XDG_CONFIG_HOME": str(out / "xdg")}
+    r = subprocess.run([str(RERUN), "mcap", "check", str(out / "run.mcap")], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = subprocess.run([str(RERUN), "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    topics = {t for t, _, _ in messages(out / "run.mcap")}
+    assert {"/tf", "/scene", "/log", "/planner/decision", "/kpi", "/can", "/human", "/events"} <= topics
+    meta = metadata(out / "run.mcap")
+    assert json.loads(meta["scenario"]["toml"])["product"]["name"] == "toybox"
+    assert json.loads(meta["config"]["planner"]) == "greedy-v1"
+
+
+def test_same_seed_same_run(toybox_run, tmp_path) -> None:
+    out, first = toybox_run
+    second = _run("toybox", tmp_path)
+    assert deterministic_view(second) == deterministic_view(first)
+    a = messages(out / "run.mcap")
+    b = messages(tmp_path / "run.mcap")
+    assert len(a) == len(b)
+    assert a == b
+
+
+def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "--scenario", "hdd", "--planner", "greedy-v1",
+                             "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while not (out / "run.mcap").exists() and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] is True
+    evs = events(out / "run.mcap")
+    assert evs[-1]["kind"] == "run_finished" and evs[-1]["interrupted"] is True
+    env = {**os.environ, "XDG_CONFIG_HOME": str(tmp_path / "xdg")}
+    r = subprocess.run([str(RERUN), "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr

@@ -1,0 +1,186 @@
+"""``twin bench``: performance figures as ratios against baselines measured in the same run.
+
+The default set answers "how fast is the twin": real-time factor on ``hdd``
+with full logging (MCAP + Rerun), with no logging, and bare ``mj_step`` of the
+same compiled cell model, all in this process, plus the FMU round trip.
+``--all`` adds every room's figure: decision latency per planner, kinematic
+evaluator episodes per second, CAN round trip, MCAP messages per second and
+sweep throughput with 1 and 2 workers.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+ProgressFn = Callable[[str], None]
+
+
+def _twin_rtf(scenario: str, logging: bool, rerun: bool, seed: int = 0) -> dict[str, Any]:
+    from twin.orchestrator import Twin, TwinConfig
+    from twin.scenario import load
+
+    sc = load(scenario)
+    with tempfile.TemporaryDirectory() as tmp:
+        twin = Twin(sc, TwinConfig(seed=seed, logging=logging, rerun=rerun), out_dir=Path(tmp) if logging else None)
+        s = twin.run()
+    return {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"]}
+
+
+def _bare_mj_step(scenario: str, seconds: float) -> dict[str, Any]:
+    """Bare physics of the same compiled cell: ``mj_step`` in a loop at 2 ms, nothing else."""
+    import mujoco
+
+    from twin.cell.scene import Cell
+    from twin.scenario import load
+
+    cell = Cell(load(scenario).product)
+    n = int(round(seconds / cell.timestep))
+    m, d = cell.model, cell.data
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    wall = time.perf_counter() - t0
+    return {"sim_s": seconds, "wall_s": wall, "rtf": seconds / wall, "us_per_step": wall / n * 1e6}
+
+
+def _mcap_rate(n: int = 20000) -> dict[str, Any]:
+    from twin.events import Frame
+    from twin.recorder.mcap_sink import McapSink
+
+    positions = {str(i): (0.4 + 0.01 * i, 0.0, 0.02) for i in range(14)}
+    with tempfile.TemporaryDirectory() as tmp:
+        sink = McapSink(Path(tmp) / "bench.mcap", positions)
+        sink.start({"scenario": {"name": "bench"}})
+        poses = {f"link{i}": ((0.1 * i, 0.0, 0.3), (1.0, 0.0, 0.0, 0.0)) for i in range(8)}
+        states = {k: "pending" for k in positions}
+        t0 = time.perf_counter()
+        for i in range(n):
+            t = i * 0.05
+            sink.frame(Frame(t, [0.0] * 6, poses, (0.3, 0.0, 0.3), 0.0, (0.7, 0.0, 0.1), 0.1, 0.15, 0.4, 0.2, 1.0, 0,
+                             "idle", states))
+            sink.kpi(t, {"separation_m": 0.4})
+        wall = time.perf_counter() - t0
+        sink.close()
+    msgs = sink.messages
+    return {"messages": msgs, "wall_s": wall, "messages_per_s": msgs / wall}
+
+
+def _planner_latency(planners: list[str], scenario: str = "hdd", episodes: int = 5) -> dict[str, Any]:
+    from planner.evaluator import run_planner
+    from twin.scenario import load
+
+    product = load(scenario).product
+    out = {}
+    for pid in planners:
+        lat: list[float] = []
+        t0 = time.perf_counter()
+        for seed in range(episodes):
+            res = run_planner(product, pid, seed=seed)
+            lat += [r["latency_ms"] for r in res.rounds]
+        lat.sort()
+        out[pid] = {"p50_ms": statistics.median(lat), "p99_ms": lat[min(len(lat) - 1, int(0.99 * len(lat)))],
+                    "episode_s": (time.perf_counter() - t0) / episodes}
+    return out
+
+
+def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, scenario: str = "hdd") -> dict[str, Any]:
+    say = progress or (lambda _msg: None)
+    res: dict[str, Any] = {"machine": {"python": platform.python_version(), "processor": platform.processor(),
+                                       "cpus": __import__("os").cpu_count()}, "scenario": scenario}
+    say("twin, full logging")
+    full = _twin_rtf(scenario, logging=True, rerun=True)
+    say("twin, MCAP only")
+    mcap_only = _twin_rtf(scenario, logging=True, rerun=False)
+    say("twin, no logging")
+    bare_twin = _twin_rtf(scenario, logging=False, rerun=False)
+    say("bare mj_step")
+    bare = _bare_mj_step(scenario, min(60.0, full["sim_s"]))
+    res["twin"] = {
+        "full_logging": full, "mcap_only": mcap_only, "no_logging": bare_twin, "bare_mj_step": bare,
+        "ratio_full_to_bare": full["rtf"] / bare["rtf"], "ratio_nolog_to_bare": bare_twin["rtf"] / bare["rtf"],
+        "ratio_full_to_nolog": full["rtf"] / bare_twin["rtf"],
+    }
+    say("FMU round trip")
+    from benchmarks.bench_fmu import bench_round_trip
+
+    res["fmu"] = bench_round_trip(n=5000, repeats=3)
+    if all_figures:
+        from planner.registry import available_planners
+
+        say("decision latency per planner")
+        planners = [p for p in available_planners() if p not in ("fixed-plan-v1",)]
+        res["planner_latency"] = _planner_latency(planners)
+        say("kinematic evaluator")
+        from benchmarks.bench_evaluator import time_episode
+
+        res["evaluator"] = time_episode("hdd", "greedy-v1", 300)
+        say("CAN round trip")
+        from benchmarks.bench_can import bench_can
+
+        res["can"] = bench_can(repeat=1000)
+        say("MCAP messages per second")
+        res["mcap"] = _mcap_rate()
+        try:
+            from twin.experiment import bench_sweep
+        except ImportError:
+            res["sweep"] = {"skipped": "twin.experiment not available"}
+        else:
+            say("sweep episodes per minute, 1 and 2 workers")
+            res["sweep"] = bench_sweep()
+    return res
+
+
+def table_rows(res: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(figure, value, ratio against its baseline) rows for the terminal table."""
+    tw = res["twin"]
+    rows = [
+        ("bare mj_step (baseline)", f"{tw['bare_mj_step']['rtf']:.0f}x real time "
+         f"({tw['bare_mj_step']['us_per_step']:.1f} us/step)", "1.00"),
+        ("twin, no logging", f"{tw['no_logging']['rtf']:.0f}x real time", f"{tw['ratio_nolog_to_bare']:.2f}"),
+        ("twin, MCAP only", f"{tw['mcap_only']['rtf']:.0f}x real time",
+         f"{tw['mcap_only']['rtf'] / tw['bare_mj_step']['rtf']:.2f}"),
+        ("twin, full logging (MCAP + Rerun)", f"{tw['full_logging']['rtf']:.0f}x real time",
+         f"{tw['ratio_full_to_bare']:.2f}"),
+    ]
+    fmu = res["fmu"]
+    base = fmu.get("fmu2slave_us")
+    if base:
+        rows.append(("FMU round trip, FMU2Slave (baseline)", f"{base:.2f} us", "1.00"))
+        if fmu.get("human_fmu_us"):
+            rows.append(("FMU round trip, HumanFMU", f"{fmu['human_fmu_us']:.2f} us",
+                         f"{fmu['human_fmu_us'] / base:.2f}"))
+    for pid, r in res.get("planner_latency", {}).items():
+        rows.append((f"decision latency {pid} (hdd)", f"p50 {r['p50_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms", "-"))
+    if "evaluator" in res:
+        rows.append(("kinematic evaluator, hdd greedy", f"{res['evaluator']['episodes_per_s']:.0f} episodes/s "
+                     f"({res['evaluator']['median_ms']:.3f} ms)", "-"))
+    if "can" in res:
+        can = res["can"]
+        for k, v in can.items():
+            if isinstance(v, (int, float)) and k.endswith("_us"):
+                rows.append((f"CAN {k[:-3].replace('_', ' ')}", f"{v:.1f} us", "-"))
+    if "mcap" in res:
+        rows.append(("MCAP write", f"{res['mcap']['messages_per_s']:.0f} messages/s", "-"))
+    sweep = res.get("sweep", {})
+    if "episodes_per_min_1" in sweep:
+        rows.append(("sweep, 1 worker (baseline)", f"{sweep['episodes_per_min_1']:.1f} episodes/min", "1.00"))
+        rows.append(("sweep, 2 workers", f"{sweep['episodes_per_min_2']:.1f} episodes/min",
+                     f"{sweep['episodes_per_min_2'] / sweep['episodes_per_min_1']:.2f}"))
+    return rows
+
+
+def to_json(res: dict[str, Any]) -> str:
+    def default(o):
+        if isinstance(o, (np.floating, np.integer)):
+            return o.item()
+        return str(o)
+
+    return json.dumps(res, indent=2, default=default)

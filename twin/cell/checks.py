@@ -1,0 +1,51 @@
+"""Pre-run checks of a product against the robot cell."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.domain import Product, robot_may_do
+from twin.cell.kinematics import Kinematics
+
+DEFAULT_APPROACH_HEIGHT = 0.10
+
+
+def check_reachability(
+    product: Product,
+    kin: Kinematics | None = None,
+    *,
+    approach_height: float = DEFAULT_APPROACH_HEIGHT,
+    clearance_z: float | None = None,
+) -> list[str]:
+    """One line per task the robot must be able to reach but cannot.
+
+    A task the robot may do (``robot_may_do``) must be reachable twice, as the
+    executor does it: the approach pose (tool down, ``approach_height`` above
+    the task point and no lower than ``clearance_z``) from home, then the task
+    point from the approach pose, both inside the working envelope.
+
+    Args:
+        product: the product and its cell.
+        kin: kinematics to use (default: one at the product's robot base).
+        approach_height: as ``RobotTaskExecutor``.
+        clearance_z: as ``RobotTaskExecutor`` (default highest task + 0.05 m).
+    """
+    kin = kin or Kinematics(product.cell.robot_base)
+    tops = [t.position[2] for t in product.tasks]
+    floor_z = (max(tops) + 0.05 if tops else 0.0) if clearance_z is None else clearance_z
+    problems: list[str] = []
+    for task in product.tasks:
+        if not robot_may_do(task, product.cell):
+            continue
+        p = np.asarray(task.position, dtype=float)
+        where = f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
+        app = kin.solve_down([p[0], p[1], max(p[2] + approach_height, floor_z)], kin.home)
+        if not app.ok:
+            problems.append(
+                f"{product.name}: task {task.id} ({task.name}): approach pose above {where} is {app.status} for the robot"
+            )
+            continue
+        tip = kin.solve_down(p, app.q)
+        if not tip.ok:
+            problems.append(f"{product.name}: task {task.id} ({task.name}): task point {where} is {tip.status} for the robot")
+    return problems

@@ -1,0 +1,45 @@
+"""``twin run``: the co-simulated twin, end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("run")
+    def run_cmd(
+        scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
+        planner: Optional[str] = typer.Option(None, "--planner", "-p", help="Planner id (default: the scenario's)."),
+        plan: Optional[Path] = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
+        predictor: Optional[str] = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
+        seed: Optional[int] = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
+        out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/)."),
+        mode: Optional[str] = typer.Option(None, "--mode", help="parallel or sequential (default: the scenario's)."),
+        horizon: Optional[int] = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
+        bus: str = typer.Option("virtual", "--bus", help="CAN bus: virtual, udp_multicast or socketcan."),
+        channel: Optional[str] = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
+        external_emulator: bool = typer.Option(False, "--external-emulator",
+                                               help="Use a screwdriver emulator running as its own process."),
+        no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),
+        no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
+        max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
+        quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+    ) -> None:
+        """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
+        from twin.cli import fail
+        from twin.runner import run_twin
+
+        if plan is not None and planner not in (None, "fixed-plan-v1"):
+            fail("--plan and --planner: give one of them (a plan runs with fixed-plan-v1)")
+        if mode not in (None, "parallel", "sequential"):
+            fail(f"--mode: expected parallel or sequential, got {mode!r}")
+        if bus not in ("virtual", "udp_multicast", "socketcan"):
+            fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
+        if horizon is not None and horizon < 1:
+            fail(f"--horizon: must be >= 1, got {horizon}")
+        run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+                 mode=mode, horizon=horizon, bus=bus, channel=channel, external_emulator=external_emulator,
+                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)

@@ -1,0 +1,192 @@
+"""The one event vocabulary of a run.
+
+The orchestrator emits these records; every sink (MCAP, Rerun, the summary)
+consumes the same stream, so the logs can never disagree about what
+happened. Records are plain frozen dataclasses with JSON-friendly fields and
+a ``kind`` that names them on the wire (``/events`` in MCAP).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any, ClassVar
+
+
+@dataclass(frozen=True)
+class Record:
+    kind: ClassVar[str] = "record"
+    # Severity for text logs (foxglove.Log levels: 1 debug, 2 info, 3 warning, 4 error).
+    level: ClassVar[int] = 2
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["kind"] = self.kind
+        return d
+
+    def text(self) -> str:
+        fields = ", ".join(f"{k}={v}" for k, v in asdict(self).items() if v not in (None, "", [], {}))
+        return f"{self.kind}: {fields}"
+
+
+@dataclass(frozen=True)
+class RunStarted(Record):
+    kind: ClassVar[str] = "run_started"
+    run_id: str
+    scenario: str
+    planner: str
+    predictor: str
+    seed: int
+    macro_step_s: float
+    mode: str
+
+
+@dataclass(frozen=True)
+class RoundStarted(Record):
+    kind: ClassVar[str] = "round_started"
+    round: int
+    remaining: list[str]
+    done: list[str]
+    free: list[str]
+    human: list[float]
+    robot: list[float]
+    failures: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class DecisionMade(Record):
+    kind: ClassVar[str] = "decision"
+    round: int
+    planner: str
+    decision: list[dict[str, Any]]
+    preview: list[dict[str, Any]]
+    cost: float | None
+    predicted_human: list[float] | None
+    predictor: str
+    predicted_direction: int | None = None
+    scores: dict[str, float] = field(default_factory=dict)
+    note: str = ""
+
+    def text(self) -> str:
+        d = ", ".join(f"{a['task']}->{a['worker']}" for a in self.decision) or "wait"
+        p = ", ".join(f"{a['task']}->{a['worker']}" for a in self.preview)
+        return f"round {self.round}: {d}" + (f" (preview {p})" if p else "")
+
+
+@dataclass(frozen=True)
+class TaskStarted(Record):
+    kind: ClassVar[str] = "task_started"
+    task: str
+    worker: str
+    round: int
+
+
+@dataclass(frozen=True)
+class TaskFinished(Record):
+    kind: ClassVar[str] = "task_finished"
+    task: str
+    worker: str
+    start_s: float
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TaskFailed(Record):
+    kind: ClassVar[str] = "task_failed"
+    level: ClassVar[int] = 3
+    task: str
+    worker: str
+    start_s: float
+    reason: str
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class StandbyObserved(Record):
+    """The human reached stand-by after a task: actual vs predicted position (000 Sec. III)."""
+
+    kind: ClassVar[str] = "standby"
+    task: str
+    round: int
+    actual: list[float]
+    predicted: list[float] | None
+    error_m: float | None
+    actual_direction: int | None = None
+    predicted_direction: int | None = None
+
+
+@dataclass(frozen=True)
+class ProtectiveStop(Record):
+    kind: ClassVar[str] = "protective_stop"
+    level: ClassVar[int] = 3
+    active: bool
+    separation_m: float
+    protective_distance_m: float
+
+
+@dataclass(frozen=True)
+class SafetyViolation(Record):
+    kind: ClassVar[str] = "violation"
+    level: ClassVar[int] = 4
+    rule: str
+    detail: str
+    separation_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Message(Record):
+    kind: ClassVar[str] = "message"
+    text_: str
+
+    def text(self) -> str:
+        return self.text_
+
+
+@dataclass(frozen=True)
+class RunFinished(Record):
+    kind: ClassVar[str] = "run_finished"
+    interrupted: bool
+    makespan_s: float
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class CanFrame:
+    """A CAN frame on the screwdriver bus, stamped with simulated time."""
+
+    t: float
+    arbitration_id: int
+    data: bytes
+    direction: str  # "tx" (driver -> device) or "rx"
+    name: str = ""
+    signals: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "t_s": self.t,
+            "id": self.arbitration_id,
+            "name": self.name,
+            "direction": self.direction,
+            "data_hex": self.data.hex(),
+            "signals": self.signals,
+        }
+
+
+@dataclass
+class Frame:
+    """A snapshot of the cell at one instant (continuous data, sampled)."""
+
+    t: float
+    q: list[float]
+    link_poses: dict[str, tuple[tuple[float, float, float], tuple[float, float, float, float]]]
+    tcp: tuple[float, float, float]
+    tcp_speed: float
+    hand: tuple[float, float, float]
+    hand_speed: float
+    safety_range: float
+    separation: float
+    protective_distance: float
+    speed_override: float
+    human_state: int
+    robot_phase: str
+    task_states: dict[str, str]  # id -> "pending" | "active" | "done" | "failed"
+    human_outputs: dict[str, float] = field(default_factory=dict)

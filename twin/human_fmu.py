@@ -1,0 +1,573 @@
+"""Fast adapter over the human-motion FMU (``fmus/build/human_motion.fmu``).
+
+:class:`HumanFMU` wraps :class:`fmpy.fmi2.FMU2Slave` for the twin's inner loop:
+value references are resolved once, inputs go in with one ``fmi2SetReal`` and
+one ``fmi2SetInteger`` call, outputs come back with one ``fmi2GetReal`` and one
+``fmi2GetInteger`` call into preallocated buffers, and every FMI status is
+checked in one place (:meth:`HumanFMU._check`), which raises
+:class:`HumanFMUError` naming the call and quoting the FMU's own log message.
+
+The FMU owns no clock: the caller passes ``t`` and ``h`` to :meth:`do_step`
+(``t = n * h`` from an integer counter), and the FMU refuses a step that does
+not continue from where the last one ended.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+import sys
+import weakref
+from collections.abc import Mapping
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import fmpy
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2FMUstate,
+    fmi2Integer,
+    fmi2OK,
+    fmi2Real,
+    fmi2ValueReference,
+)
+from fmpy.model_description import ModelDescription, read_model_description
+
+__all__ = [
+    "FMUState",
+    "HumanFMU",
+    "HumanFMUError",
+    "HumanOutputs",
+    "INPUT_NAMES",
+    "PARAMETER_NAMES",
+    "fmu_path",
+]
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+FMU_RELATIVE = Path("fmus") / "build" / "human_motion.fmu"
+_BUILD_SCRIPT = REPO_ROOT / "fmus" / "build.py"
+_SOURCE_DIR = REPO_ROOT / "fmus" / "human_motion"
+
+_STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+
+REAL_INPUTS = (
+    "target_x",
+    "target_y",
+    "target_z",
+    "work_time",
+    "robot_x",
+    "robot_y",
+    "robot_z",
+    "hint_x",
+    "hint_y",
+)
+INTEGER_INPUTS = ("command", "condition")
+INPUT_NAMES = REAL_INPUTS + INTEGER_INPUTS
+# Vector shorthands accepted by HumanFMU.set_inputs.
+_VECTOR_INPUTS = {
+    "target": ("target_x", "target_y", "target_z"),
+    "robot": ("robot_x", "robot_y", "robot_z"),
+    "hint": ("hint_x", "hint_y"),
+}
+PARAMETER_NAMES = (
+    "hand_speed",
+    "x0",
+    "y0",
+    "z0",
+    "sr1",
+    "sr2",
+    "comfort_distance",
+    "standby_distance",
+    "standby_lift",
+    "direction_noise",
+    "offscript_probability",
+    "work_time_sigma",
+    "standby_distance_sigma",
+    "speed_sigma",
+    "ws_x_min",
+    "ws_x_max",
+    "ws_y_min",
+    "ws_y_max",
+    "ws_z_min",
+    "ws_z_max",
+    "seed",
+)
+
+
+class HumanFMUError(RuntimeError):
+    """An FMI call on the human-motion FMU did not return fmi2OK, or bad use of the adapter."""
+
+
+class HumanOutputs(NamedTuple):
+    """All outputs of the FMU after a step (names as in ``modelDescription.xml``)."""
+
+    hand_x: float
+    hand_y: float
+    hand_z: float
+    hand_speed_now: float
+    safety_range: float
+    standby_x: float
+    standby_y: float
+    standby_z: float
+    state: int
+    tasks_done: int
+    standby_direction: int
+    standby_intended: int
+    standby_count: int
+    standby_offscript: int
+    standby_rule: int
+
+    @property
+    def hand(self) -> tuple[float, float, float]:
+        """Hand position (m)."""
+        return (self.hand_x, self.hand_y, self.hand_z)
+
+    @property
+    def standby(self) -> tuple[float, float, float]:
+        """Last stand-by point chosen (m)."""
+        return (self.standby_x, self.standby_y, self.standby_z)
+
+
+_REAL_OUTPUTS = HumanOutputs._fields[:8]
+_INTEGER_OUTPUTS = HumanOutputs._fields[8:]
+_N_REAL_OUT = ctypes.c_size_t(len(_REAL_OUTPUTS))
+_N_INT_OUT = ctypes.c_size_t(len(_INTEGER_OUTPUTS))
+_c_double = ctypes.c_double
+
+
+def _closed_call(*args: object) -> int:
+    """Stands in for the FMI functions after terminate(): returns fmi2Error."""
+    return 3
+
+
+_make_outputs = HumanOutputs._make
+
+
+class FMUState:
+    """Opaque handle to an FMU snapshot taken by :meth:`HumanFMU.get_state`.
+
+    Freed when its :class:`HumanFMU` terminates.
+    """
+
+    __slots__ = ("_handle", "_owner")
+
+    def __init__(self, handle: fmi2FMUstate, owner: HumanFMU) -> None:
+        self._handle = handle
+        self._owner = weakref.ref(owner)
+
+
+def fmu_path(build: bool = True) -> Path:
+    """Path of ``fmus/build/human_motion.fmu`` in this repository.
+
+    Args:
+        build: run ``fmus/build.py`` when the FMU is missing or older than its
+            sources (so tests on a fresh clone work).
+
+    Raises:
+        HumanFMUError: the build failed (its one-line reason is in the message).
+    """
+    path = REPO_ROOT / FMU_RELATIVE
+    if build and _BUILD_SCRIPT.is_file() and _needs_build(path):
+        res = subprocess.run(
+            [sys.executable, str(_BUILD_SCRIPT), "--quiet"], capture_output=True, text=True, check=False
+        )
+        if res.returncode != 0:
+            lines = res.stderr.strip().splitlines()
+            raise HumanFMUError(lines[-1] if lines else "fmus/build.py failed")
+    if not path.is_file():
+        raise HumanFMUError(f"{FMU_RELATIVE} not found; build it with `python fmus/build.py`")
+    return path
+
+
+def _needs_build(path: Path) -> bool:
+    if not path.is_file():
+        return True
+    built = path.stat().st_mtime
+    sources = [_BUILD_SCRIPT, *_SOURCE_DIR.glob("*")]
+    return any(p.is_file() and p.stat().st_mtime > built for p in sources)
+
+
+@lru_cache(maxsize=8)
+def _model_description(path: str, mtime_ns: int) -> ModelDescription:
+    del mtime_ns  # part of the cache key only
+    return read_model_description(path)
+
+
+class HumanFMU:
+    """One instance of the human-motion FMU, initialised and ready to step.
+
+    Args:
+        path: the ``.fmu`` file (default: :func:`fmu_path`).
+        instance_name: FMI instance name (shows in the FMU's log messages).
+        parameters: parameter values by name (``hand_speed``, ``x0``, ..., ``seed``);
+            unknown names raise :class:`HumanFMUError`.
+        start_time: simulated start time (s).
+        inputs: initial input values, set before initialisation.
+
+    Use as a context manager, or call :meth:`terminate` (idempotent).
+    """
+
+    def __init__(
+        self,
+        path: str | Path | None = None,
+        instance_name: str = "human",
+        parameters: Mapping[str, float | int] | None = None,
+        start_time: float = 0.0,
+        inputs: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.path = Path(path) if path is not None else fmu_path()
+        if not self.path.is_file():
+            raise HumanFMUError(f"{self.path}: FMU file not found")
+        self.instance_name = instance_name
+        self.messages: list[str] = []
+        self._closed = True
+        self._initialized = False
+        self._states: list[fmi2FMUstate] = []
+        self._input_cache: dict[tuple[str, ...], tuple[Any, ...]] = {}
+        md = _model_description(str(self.path), self.path.stat().st_mtime_ns)
+        self.model_description = md
+        self._vr: dict[str, int] = {v.name: v.valueReference for v in md.modelVariables}
+        self._type: dict[str, str] = {v.name: v.type for v in md.modelVariables}
+        self._causality: dict[str, str] = {v.name: v.causality for v in md.modelVariables}
+
+        self._unzipdir = fmpy.extract(str(self.path))
+        self._cleanup = weakref.finalize(self, shutil.rmtree, self._unzipdir, True)
+        self._slave = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=self._unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._setup_functions()
+        self._callbacks = self._make_callbacks()
+        try:
+            self._slave.instantiate(callbacks=self._callbacks)
+        except Exception as exc:
+            self._slave.freeLibrary()
+            raise HumanFMUError(f"fmi2Instantiate failed for {self.path}: {self._last_message()}") from exc
+        self._c = self._slave.component
+        self._cp = ctypes.c_void_p(self._c)
+        self._closed = False
+        try:
+            self._check("fmi2SetupExperiment", self._f_setup(self._c, 0, 0.0, float(start_time), 0, 0.0))
+            if parameters:
+                self.set_parameters(parameters)
+            if inputs:
+                self.set_inputs(**inputs)
+            self._check("fmi2EnterInitializationMode", self._f_enter(self._c))
+            self._check("fmi2ExitInitializationMode", self._f_exit(self._c))
+        except Exception:
+            self.terminate()
+            raise
+        self._initialized = True
+        self._out_real_vr = (fmi2ValueReference * len(_REAL_OUTPUTS))(*(self._vr[n] for n in _REAL_OUTPUTS))
+        self._out_int_vr = (fmi2ValueReference * len(_INTEGER_OUTPUTS))(*(self._vr[n] for n in _INTEGER_OUTPUTS))
+        self._out_real = (fmi2Real * len(_REAL_OUTPUTS))()
+        self._out_int = (fmi2Integer * len(_INTEGER_OUTPUTS))()
+
+    # ------------------------------------------------------------------ plumbing
+
+    def _setup_functions(self) -> None:
+        dll = self._slave.dll
+        # fmpy set argtypes and restype on the library's attributes; calling
+        # them directly skips its wrapper so that _check sees every status.
+        typed = {
+            name: getattr(dll, f"fmi2{name}")
+            for name in (
+                "SetupExperiment",
+                "EnterInitializationMode",
+                "ExitInitializationMode",
+                "Terminate",
+                "SetReal",
+                "SetInteger",
+                "GetReal",
+                "GetInteger",
+                "GetFMUstate",
+                "SetFMUstate",
+                "FreeFMUstate",
+                "SerializedFMUstateSize",
+                "SerializeFMUstate",
+                "DeSerializeFMUstate",
+            )
+        }
+        self._f_setup = typed["SetupExperiment"]
+        self._f_enter = typed["EnterInitializationMode"]
+        self._f_exit = typed["ExitInitializationMode"]
+        self._f_terminate = typed["Terminate"]
+        self._f_set_real = typed["SetReal"]
+        self._f_set_int = typed["SetInteger"]
+        self._f_get_real = typed["GetReal"]
+        self._f_get_int = typed["GetInteger"]
+        self._f_get_state = typed["GetFMUstate"]
+        self._f_set_state = typed["SetFMUstate"]
+        self._f_free_state = typed["FreeFMUstate"]
+        self._f_state_size = typed["SerializedFMUstateSize"]
+        self._f_serialize = typed["SerializeFMUstate"]
+        self._f_deserialize = typed["DeSerializeFMUstate"]
+
+        # The inner loop uses separate function objects for the same symbols
+        # (dll[name] makes a new one) without argtypes, called with ready-made
+        # ctypes arguments: ctypes then skips argument conversion, which is
+        # most of the cost of a call (about 1.9 us -> 0.3 us for fmi2GetReal).
+        def fast(name: str) -> Any:
+            fn = dll[name]
+            fn.restype = ctypes.c_int
+            return fn
+
+        self._x_set_real = fast("fmi2SetReal")
+        self._x_set_int = fast("fmi2SetInteger")
+        self._x_get_real = fast("fmi2GetReal")
+        self._x_get_int = fast("fmi2GetInteger")
+        self._x_do_step = fast("fmi2DoStep")
+        self._true = ctypes.c_int(1)
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        messages = self.messages
+
+        def logger(env: Any, name: bytes, status: int, category: bytes, message: bytes) -> None:
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            messages.append(f"[{label}] {message.decode('utf-8', 'replace')}")
+            del messages[:-100]  # keep the last hundred
+
+        cb = fmi2CallbackFunctions()
+        self._logger_fn = fmi2CallbackLoggerTYPE(logger)
+        cb.logger = self._logger_fn
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        from fmpy.logging import addLoggerProxy
+
+        # The proxy formats the variadic arguments the FMU passes to its logger.
+        addLoggerProxy(ctypes.byref(cb))
+        return cb
+
+    def _last_message(self) -> str:
+        return self.messages[-1] if self.messages else "no message from the FMU"
+
+    def _check(self, call: str, status: int) -> None:
+        """The one place where FMI statuses are checked.
+
+        Hot paths call it only when the status is not fmi2OK (0), to save a
+        Python call per FMI call.
+        """
+        if status != fmi2OK:
+            if self._closed:
+                raise HumanFMUError(f"{self.instance_name}: {call} after terminate()")
+            label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+            raise HumanFMUError(f"{self.instance_name}: {call} returned fmi2{label}: {self._last_message()}")
+
+    def _require_open(self, call: str) -> None:
+        if self._closed:
+            raise HumanFMUError(f"{self.instance_name}: {call} after terminate()")
+
+    # ------------------------------------------------------------------ values
+
+    def set_parameters(self, parameters: Mapping[str, float | int]) -> None:
+        """Set parameters (only before initialisation; the constructor calls this)."""
+        self._require_open("set_parameters")
+        for name in parameters:
+            if self._causality.get(name) != "parameter":
+                raise HumanFMUError(f"unknown parameter {name!r}; known: {', '.join(PARAMETER_NAMES)}")
+        self._set(parameters, "set_parameters")
+
+    def set_inputs(self, **named: Any) -> None:
+        """Set inputs by name with one fmi2SetReal and one fmi2SetInteger call.
+
+        Names are those of ``modelDescription.xml`` (``target_x``, ``command``, ...);
+        ``target=(x, y, z)``, ``robot=(x, y, z)`` and ``hint=(x, y)`` are shorthands.
+        """
+        key = tuple(named)
+        entry = self._input_cache.get(key)
+        if entry is None:
+            if not _VECTOR_INPUTS.keys().isdisjoint(named):
+                self.set_inputs(**self._expand(named))
+                return
+            entry = self._input_cache[key] = self._input_entry(key)
+        reals, ints, vr_r, val_r, vr_i, val_i, n_r, n_i = entry
+        if reals:
+            for i, n in enumerate(reals):
+                val_r[i] = named[n]
+            status = self._x_set_real(self._cp, vr_r, n_r, val_r)
+            if status:
+                self._check("fmi2SetReal", status)
+        if ints:
+            for i, n in enumerate(ints):
+                v = named[n]
+                if int(v) != v:
+                    raise HumanFMUError(f"set_inputs: {n} must be an integer, got {v!r}")
+                val_i[i] = int(v)
+            status = self._x_set_int(self._cp, vr_i, n_i, val_i)
+            if status:
+                self._check("fmi2SetInteger", status)
+
+    @staticmethod
+    def _expand(named: dict[str, Any]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for name, value in named.items():
+            names = _VECTOR_INPUTS.get(name)
+            if names is None:
+                out[name] = value
+                continue
+            if len(value) != len(names):
+                raise HumanFMUError(f"set_inputs: {name} needs {len(names)} components, got {len(value)}")
+            out.update(zip(names, value, strict=True))
+        return out
+
+    def _input_entry(self, key: tuple[str, ...]) -> tuple[Any, ...]:
+        for name in key:
+            if self._causality.get(name) != "input":
+                raise HumanFMUError(f"set_inputs: unknown input {name!r}; known: {', '.join(INPUT_NAMES)}")
+        reals = tuple(n for n in key if self._type[n] == "Real")
+        ints = tuple(n for n in key if self._type[n] == "Integer")
+        return (
+            reals,
+            ints,
+            (fmi2ValueReference * len(reals))(*(self._vr[n] for n in reals)),
+            (fmi2Real * len(reals))(),
+            (fmi2ValueReference * len(ints))(*(self._vr[n] for n in ints)),
+            (fmi2Integer * len(ints))(),
+            ctypes.c_size_t(len(reals)),
+            ctypes.c_size_t(len(ints)),
+        )
+
+    def _set(self, values: Mapping[str, Any], call: str) -> None:
+        reals = [(self._vr[n], float(v)) for n, v in values.items() if self._type[n] == "Real"]
+        ints = [(self._vr[n], int(v)) for n, v in values.items() if self._type[n] == "Integer"]
+        if reals:
+            vr = (fmi2ValueReference * len(reals))(*(r for r, _ in reals))
+            val = (fmi2Real * len(reals))(*(v for _, v in reals))
+            self._check("fmi2SetReal", self._f_set_real(self._c, vr, len(reals), val))
+        if ints:
+            vr = (fmi2ValueReference * len(ints))(*(r for r, _ in ints))
+            val = (fmi2Integer * len(ints))(*(v for _, v in ints))
+            self._check("fmi2SetInteger", self._f_set_int(self._c, vr, len(ints), val))
+
+    def get(self, *names: str) -> list[float | int]:
+        """Read any variables by name (slower path, for tests and logging)."""
+        self._require_open("get")
+        out: list[float | int] = []
+        for n in names:
+            if n not in self._vr:
+                raise HumanFMUError(f"get: unknown variable {n!r}")
+            vr = (fmi2ValueReference * 1)(self._vr[n])
+            if self._type[n] == "Real":
+                buf: Any = (fmi2Real * 1)()
+                self._check("fmi2GetReal", self._f_get_real(self._c, vr, 1, buf))
+            else:
+                buf = (fmi2Integer * 1)()
+                self._check("fmi2GetInteger", self._f_get_int(self._c, vr, 1, buf))
+            out.append(buf[0])
+        return out
+
+    # ------------------------------------------------------------------ stepping
+
+    def do_step(self, t: float, h: float) -> None:
+        """Advance from ``t`` (the end of the previous step) to ``t + h``."""
+        status = self._x_do_step(self._cp, _c_double(t), _c_double(h), self._true)
+        if status:
+            self._check("fmi2DoStep", status)
+
+    def outputs(self) -> HumanOutputs:
+        """All outputs, with one fmi2GetReal and one fmi2GetInteger call."""
+        status = self._x_get_real(self._cp, self._out_real_vr, _N_REAL_OUT, self._out_real)
+        if status:
+            self._check("fmi2GetReal", status)
+        status = self._x_get_int(self._cp, self._out_int_vr, _N_INT_OUT, self._out_int)
+        if status:
+            self._check("fmi2GetInteger", status)
+        return _make_outputs(self._out_real[:] + self._out_int[:])
+
+    def outputs_dict(self, out: HumanOutputs | None = None) -> dict[str, float | int]:
+        """``out`` (default: fresh :meth:`outputs`) as a plain dict, e.g. for a JSON log record."""
+        return (out if out is not None else self.outputs())._asdict()
+
+    # ------------------------------------------------------------------ FMU state
+
+    def get_state(self) -> FMUState:
+        """Snapshot the complete FMU state (model, random stream, time)."""
+        self._require_open("get_state")
+        handle = fmi2FMUstate()
+        self._check("fmi2GetFMUstate", self._f_get_state(self._c, ctypes.byref(handle)))
+        self._states.append(handle)
+        return FMUState(handle, self)
+
+    def set_state(self, state: FMUState | bytes) -> None:
+        """Restore a snapshot from :meth:`get_state`, or bytes from :meth:`serialize`."""
+        self._require_open("set_state")
+        if isinstance(state, bytes | bytearray):
+            state = self.deserialize(bytes(state))
+        if not isinstance(state, FMUState) or state._owner() is not self:
+            raise HumanFMUError("set_state: the state must come from this instance's get_state() or deserialize()")
+        self._check("fmi2SetFMUstate", self._f_set_state(self._c, state._handle))
+
+    def serialize(self, state: FMUState | None = None) -> bytes:
+        """Serialise ``state`` (default: the current state) to bytes."""
+        self._require_open("serialize")
+        own = state is None
+        if state is None:
+            state = self.get_state()
+        size = ctypes.c_size_t()
+        self._check("fmi2SerializedFMUstateSize", self._f_state_size(self._c, state._handle, ctypes.byref(size)))
+        buf = ctypes.create_string_buffer(size.value)
+        self._check("fmi2SerializeFMUstate", self._f_serialize(self._c, state._handle, buf, size))
+        if own:
+            self._free(state._handle)
+        return buf.raw
+
+    def deserialize(self, data: bytes) -> FMUState:
+        """Turn bytes from :meth:`serialize` (any instance of this FMU) into a state handle."""
+        self._require_open("deserialize")
+        handle = fmi2FMUstate()
+        buf = ctypes.create_string_buffer(data, len(data))
+        self._check("fmi2DeSerializeFMUstate", self._f_deserialize(self._c, buf, len(data), ctypes.byref(handle)))
+        self._states.append(handle)
+        return FMUState(handle, self)
+
+    def _free(self, handle: fmi2FMUstate) -> None:
+        for i, h in enumerate(self._states):
+            if h is handle:
+                del self._states[i]
+                break
+        self._f_free_state(self._c, ctypes.byref(handle))
+
+    # ------------------------------------------------------------------ lifetime
+
+    def terminate(self) -> None:
+        """Terminate and free the instance; safe to call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            for handle in self._states:
+                self._f_free_state(self._c, ctypes.byref(handle))
+            self._states.clear()
+            if self._initialized:
+                self._f_terminate(self._c)
+            self._slave.freeInstance()
+        finally:
+            # A NULL component makes any later FMI call return fmi2Error instead of crashing.
+            # The library may be unloaded now: calling into it would crash, so
+            # the inner-loop entry points become a stub that reports an error.
+            self._c = None
+            self._cp.value = None
+            self._x_set_real = self._x_set_int = self._x_get_real = self._x_get_int = _closed_call
+            self._x_do_step = _closed_call
+            self._cleanup()
+
+    close = terminate
+
+    def __enter__(self) -> HumanFMU:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.terminate()
+
+    def __repr__(self) -> str:
+        status = "terminated" if self._closed else "open"
+        return f"HumanFMU({self.instance_name!r}, {status})"

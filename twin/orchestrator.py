@@ -1,0 +1,615 @@
+"""The co-simulation master: MuJoCo cell, human FMU and CAN screwdriver on one clock.
+
+Time is an integer macro-step counter ``n`` with ``t = n * h`` (default
+h = 10 ms). One macro step, in this order:
+
+1. **Round** -- if a worker is free (both, in a sequential cell) and tasks
+   remain, the twin builds a ``CellState`` from the components' outputs at
+   ``t``, runs the predictor and the planner, and dispatches the decision:
+   robot => IK => Ruckig => (tool action: the CAN screwdriver for screws, a
+   removal model for parts); human => FMU inputs.
+2. **Human** -- the FMU gets the robot tool position at ``t`` and does
+   ``doStep(t, h)``. The tool position it sees is therefore one macro step old
+   by the time the FMU reaches ``t + h`` -- the usual Jacobi coupling of a
+   co-simulation. It is harmless here because the human model only uses it to
+   choose a stand-by direction (000 Sec. III-A), on a scale of seconds.
+3. **Robot** -- ``h / 2 ms`` MuJoCo substeps; each one a Ruckig ``update`` with
+   the speed override the safety monitor set at the end of the previous step
+   (one step old: the monitor's reaction time T_r covers it), then ``mj_step``.
+4. **CAN** -- driver and emulator exchange the frames due at ``t + h``.
+5. **Safety** -- hand (FMU at ``t + h``) vs tool (MuJoCo at ``t + h``): the
+   monitor sets the override for the next step and reports stops and
+   violations.
+6. **Outcomes** -- the FMU's ``tasks_done`` counter and the robot executor's
+   outcome end tasks; a failure returns the task to the pool and reaches the
+   planner through ``observe``.
+7. **Record** -- every ``frame_every`` steps a frame goes to the sinks.
+
+The orchestrator owns every seeded generator (human noise through the FMU's
+``seed`` parameter, screwdriver breakaway torques, part removal failures,
+the planner's seed), so the same scenario, planner and seed give the same
+decisions, KPIs and log payloads.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from planner.domain import (
+    Assignment,
+    CellState,
+    Failure,
+    Product,
+    Task,
+    WorkerState,
+    available,
+    may_do,
+)
+from planner.domain import TaskDone as PlannerTaskDone
+from planner.domain import TaskFailed as PlannerTaskFailed
+from planner.registry import make as make_planner
+from twin import events as ev
+from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
+from twin.safety import SafetyMonitor, SSMConfig
+from twin.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class TwinConfig:
+    planner: str = "greedy-v1"
+    predictor: str = "none"
+    seed: int = 0
+    planner_config: dict[str, Any] = field(default_factory=dict)
+    macro_step: float = 0.01
+    frame_every: int = 5  # frames (/tf, /scene, Rerun) at 20 Hz
+    human_every: int = 10  # /human at 10 Hz
+    mode: str | None = None  # override the scenario's parallel/sequential
+    logging: bool = True
+    rerun: bool = True
+    max_sim_time: float = 1800.0
+    bus: str = "virtual"
+    bus_channel: str = "hrc-twin-screwdriver"
+    external_emulator: bool = False
+    handover_after: int | None = None  # hand a task the robot keeps failing to the human
+    ssm: SSMConfig = field(default_factory=SSMConfig)
+
+
+class TwinError(Exception):
+    """A run cannot start (bad scenario for the cell, unreachable task...)."""
+
+
+@dataclass
+class _Active:
+    task: Task
+    worker: str
+    start_s: float
+    round: int
+
+
+class Twin:
+    """One co-simulated run. ``run()`` returns the summary; files land in ``out_dir``."""
+
+    def __init__(self, scenario: Scenario, config: TwinConfig, out_dir: Path | None = None,
+                 run_id: str | None = None):
+        from dataclasses import replace
+
+        from twin.scenario import with_cell
+
+        if config.mode:
+            scenario = with_cell(scenario, mode=config.mode)
+        self.scenario = scenario
+        self.product: Product = scenario.product
+        self.cfg = config
+        self.h = config.macro_step
+        self.run_id = run_id or f"{scenario.name}-{config.planner}-s{config.seed}"
+        self.out_dir = Path(out_dir) if out_dir else None
+        self.rng = np.random.default_rng([config.seed, 0x7417])
+        self._build_components()
+        self.planner = make_planner(config.planner)
+        pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
+        self.planner.reset(self.product, pcfg)
+        self.predictor = self._make_predictor()
+        self.monitor = SafetyMonitor(config.ssm)
+        self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
+        self.recorder = None
+        _ = replace
+
+    # -- wiring -------------------------------------------------------------------------
+    def _build_components(self) -> None:
+        from twin.cell.checks import check_reachability
+        from twin.cell.kinematics import Kinematics
+        from twin.cell.scene import Cell
+        from twin.human_fmu import HumanFMU, fmu_path
+
+        product = self.product
+        self.cell = Cell(product)
+        self.kin = Kinematics(product.cell.robot_base)
+        problems = check_reachability(product, self.kin)
+        if problems:
+            raise TwinError("; ".join(problems))
+        c = product.cell
+        self.human = HumanFMU(fmu_path(), instance_name="human", parameters={
+            "hand_speed": c.hand_speed, "x0": c.human_start[0], "y0": c.human_start[1], "z0": c.human_start[2],
+            "sr1": c.sr1, "sr2": c.sr2, "comfort_distance": c.comfort_distance, "seed": int(self.cfg.seed),
+        })
+        self._build_robot()
+
+    def _build_robot(self) -> None:
+        from twin.cell.task_executor import RobotTaskExecutor
+
+        self.executor = RobotTaskExecutor(self.cell, self.kin, seed=int(self.cfg.seed))
+        self.follower = self.executor.motion
+        self._build_screwdriver()
+
+    def _build_screwdriver(self) -> None:
+        from drivers.screwdriver.driver import ScrewdriverDriver
+        from drivers.screwdriver.bus import open_bus
+
+        self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
+        self.emulator = None
+        self.emu_bus = None
+        if not self.cfg.external_emulator:
+            from drivers.screwdriver.emulator import ScrewdriverEmulator
+
+            self.emu_bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
+            self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed))
+        self.driver = ScrewdriverDriver(self.bus)
+
+    def _make_predictor(self):
+        if self.cfg.predictor in (None, "", "none"):
+            return None
+        from planner.predictor import make_predictor
+
+        return make_predictor(self.cfg.predictor, self.product, {"seed": self.cfg.seed})
+
+    # -- the run ------------------------------------------------------------------------
+    def run(self, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
+        """Run to the end (or ``max_sim_time``); always closes the logs and writes ``summary.json``.
+
+        ``progress(t, estimate)`` is called about once per simulated second.
+        """
+        wall0 = time.perf_counter()
+        interrupted = False
+        reason = "finished"
+        previous = signal.getsignal(signal.SIGTERM)
+        try:
+            signal.signal(signal.SIGTERM, _raise_interrupt)
+        except ValueError:  # not the main thread
+            previous = None
+        self._open_logs()
+        try:
+            reason = self._loop(progress)
+        except KeyboardInterrupt:
+            interrupted = True
+            reason = "interrupted"
+        except BaseException as exc:
+            interrupted = True
+            reason = f"error: {type(exc).__name__}: {exc}"
+            self._finish(wall0, interrupted, reason)
+            raise
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+        return self._finish(wall0, interrupted, reason)
+
+    def _loop(self, progress) -> str:
+        h = self.h
+        product = self.product
+        self.remaining: list[str] = list(product.ids)
+        self.done: set[str] = set()
+        self.failures: list[Failure] = []
+        self.fail_count: dict[str, int] = {}
+        self.active: dict[str, _Active | None] = {"human": None, "robot": None}
+        self.task_state = {tid: "pending" for tid in product.ids}
+        self.round = 0
+        self.last_human_task: str | None = None
+        self.pending_standby: dict[str, Any] | None = None
+        self.override = 1.0
+        self.makespan = 0.0
+        self._tasks_done_seen = 0
+        self._need_round = True
+        self._aside_for: str | None = None
+        max_steps = int(round(self.cfg.max_sim_time / h))
+        self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
+                                      self.cfg.seed, h, product.cell.mode))
+        hout = self.human.outputs()
+        self.hand = (hout.hand_x, hout.hand_y, hout.hand_z)
+        estimate = self._estimate()
+        next_progress = 0
+        n = 0
+        while True:
+            t = n * h
+            if not self.remaining and not any(self.active.values()):
+                self.makespan = t
+                return "finished"
+            if n >= max_steps:
+                return f"max_sim_time {self.cfg.max_sim_time} s reached"
+            if self._need_round and self._free_workers() and self.remaining:
+                self._round(t)
+            self._step(n)
+            n += 1
+            if progress is not None and n >= next_progress:
+                progress(n * h, estimate)
+                next_progress = n + int(round(1.0 / h))
+
+    def _free_workers(self) -> list[str]:
+        free = [w for w in ("human", "robot") if self.active[w] is None]
+        if self.product.cell.mode == "sequential" and len(free) < 2:
+            return []
+        return free
+
+    # -- rounds ------------------------------------------------------------------------
+    def _state(self, t: float) -> CellState:
+        tcp = tuple(float(x) for x in self.cell.tcp_position())
+        workers = {}
+        for w, pos in (("human", self.hand), ("robot", tcp)):
+            a = self.active[w]
+            workers[w] = WorkerState(busy=a is not None, position=tuple(pos), task=a.task.id if a else None)
+        return CellState(
+            t=t, done=frozenset(self.done), remaining=tuple(self.remaining), workers=workers,
+            failures=tuple(self.failures), round=self.round, last_human_task=self.last_human_task,
+            in_progress=tuple(a.task.id for a in self.active.values() if a is not None),
+        )
+
+    def _round(self, t: float) -> None:
+        self.round += 1
+        state = self._state(t)
+        free = state.free_workers()
+        self._emit(t, ev.RoundStarted(self.round, list(state.remaining), sorted(self.done), free,
+                                      list(state.workers["human"].position), list(state.workers["robot"].position),
+                                      [f.task for f in self.failures]))
+        wall = time.perf_counter()
+        decision = self.planner.decide(state)
+        latency_ms = (time.perf_counter() - wall) * 1e3
+        assignments = self._admissible(decision.assignments, free, t)
+        if self.product.cell.mode == "sequential":
+            assignments = assignments[:1]
+        predicted = None
+        predicted_dir = None
+        human_task = next((a.task for a in assignments if a.worker == "human"), None)
+        if human_task is not None and self.predictor is not None:
+            pred = self.predictor.predict(state, human_task, self.product)
+            predicted = [float(x) for x in pred.position]
+            predicted_dir = pred.direction
+        elif human_task is not None:
+            predicted = list(self.product.task(human_task).position)  # 'none': the hand stays at the task
+        if predicted is None and decision.predicted_human is not None:
+            predicted = [float(x) for x in decision.predicted_human]
+        rec = ev.DecisionMade(
+            round=self.round, planner=self.cfg.planner,
+            decision=[{"task": a.task, "worker": a.worker} for a in assignments],
+            preview=[{"task": a.task, "worker": a.worker} for a in decision.preview],
+            cost=decision.cost, predicted_human=predicted, predictor=self.cfg.predictor,
+            predicted_direction=predicted_dir, scores={k: float(v) for k, v in dict(decision.scores).items()},
+            note=decision.note,
+        )
+        self.metrics.rounds.append({
+            "round": self.round, "t_s": round(t, 6), "decision": rec.decision, "preview": rec.preview,
+            "cost": decision.cost, "latency_ms": latency_ms, "predicted_human": predicted,
+        })
+        self._emit(t, rec)
+        for a in assignments:
+            self._dispatch(a, t, predicted if a.worker == "human" else None, predicted_dir)
+        # Until something changes (a task ends) there is nothing new to decide.
+        self._need_round = False
+
+    def _admissible(self, assignments, free: list[str], t: float) -> list[Assignment]:
+        ok: list[Assignment] = []
+        avail = {task.id for task in available(self.product, frozenset(self.done), tuple(self.remaining))}
+        for a in assignments:
+            task = self.product.task(a.task) if a.task in self.product.ids else None
+            problem = None
+            if task is None or a.task not in avail or any(b.task == a.task for b in ok):
+                problem = "task not available"
+            elif a.worker not in free or any(b.worker == a.worker for b in ok):
+                problem = "worker not free"
+            elif not may_do(a.worker, task, self.product.cell):
+                problem = "hazardous task for the human" if a.worker == "human" else "task the cobot may not do"
+                self.metrics.unsafe_assignments += 1
+            if problem:
+                v = {"kind": "invalid" if "available" in problem or "free" in problem else "unsafe",
+                     "t_s": round(t, 6), "task": a.task, "worker": a.worker, "detail": problem}
+                self.metrics.violations.append(v)
+                self._emit(t, ev.SafetyViolation("planner", f"{a.task}->{a.worker}: {problem}"))
+                continue
+            ok.append(a)
+        return ok
+
+    def _dispatch(self, a: Assignment, t: float, predicted, predicted_dir) -> None:
+        task = self.product.task(a.task)
+        self.remaining.remove(task.id)
+        self.active[a.worker] = _Active(task, a.worker, t, self.round)
+        self.task_state[task.id] = "active"
+        self._emit(t, ev.TaskStarted(task.id, a.worker, self.round))
+        if a.worker == "human":
+            hint = self._hint(task)
+            self.human.set_inputs(target_x=task.position[0], target_y=task.position[1], target_z=task.position[2],
+                                  work_time=task.human_time, condition=1 if task.rusted else 0,
+                                  hint_x=hint[0], hint_y=hint[1], command=1)
+            self.pending_standby = {"task": task.id, "round": self.round, "predicted": predicted,
+                                    "predicted_direction": predicted_dir}
+        else:
+            self._robot_start(task, t)
+
+    def _hint(self, task: Task) -> tuple[float, float]:
+        """000 Sec. III-A Case II: unit vector from the task toward the mean of the unfinished tasks."""
+        others = [self.product.task(tid).position for tid in self.remaining if tid != task.id]
+        if not others:
+            return (0.0, 0.0)
+        mx = sum(p[0] for p in others) / len(others) - task.position[0]
+        my = sum(p[1] for p in others) / len(others) - task.position[1]
+        norm = math.hypot(mx, my)
+        return (mx / norm, my / norm) if norm > 1e-9 else (0.0, 0.0)
+
+    # -- one macro step -----------------------------------------------------------------
+    def _step(self, n: int) -> None:
+        h = self.h
+        t = n * h
+        t1 = (n + 1) * h
+        tcp0 = self.cell.tcp_position()
+        # 2. human, seeing the tool where it is at t (one step old at t + h).
+        self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
+        self.human.do_step(t, h)
+        hout = self.human.outputs()
+        hand = (hout.hand_x, hout.hand_y, hout.hand_z)
+        moved = math.dist(hand, self.hand)
+        self.hand = hand
+        self.cell.set_hand(np.asarray(hand), hout.safety_range)
+        # 3.-4. robot substeps with last step's override, then the CAN exchange at t + h.
+        robot_outcome = self._robot_advance(n, self.override)
+        new_frames = self._can_exchange(t1)
+        tcp = self.cell.tcp_position()
+        v_r = float(self.follower.tcp_speed())
+        # 5. safety
+        sep = float(math.dist(hand, tuple(tcp)))
+        status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
+                                    robot_active=self.active["robot"] is not None)
+        self.override = status.override
+        if status.stop_started or status.stop_ended:
+            self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
+        for v in status.violations:
+            self.metrics.violations.append({"kind": "ssm", "t_s": round(t1, 6), "task": None, "worker": "robot",
+                                            "detail": v})
+            self._emit(t1, ev.SafetyViolation("ssm", v, sep))
+        idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
+        self.metrics.step(sep, hout.safety_range, idle, moved)
+        self._clear_the_way(hout)
+        # 6. outcomes
+        if hout.tasks_done > self._tasks_done_seen:
+            self._tasks_done_seen = hout.tasks_done
+            # Drop the command so the next task is a rising edge even at the same target.
+            self.human.set_inputs(command=0)
+            self._end_task("human", t1, "done", {})
+        if self.pending_standby is not None and self.active["human"] is None and hout.state == 0:
+            self._standby_reached(t1, hout)
+        if robot_outcome is not None:
+            outcome, detail = robot_outcome
+            self._end_task("robot", t1, outcome, detail)
+        # 7. record
+        if self.recorder is not None:
+            for f in new_frames:
+                self.recorder.can(f)
+            if (n + 1) % self.cfg.frame_every == 0:
+                self.recorder.frame(self._frame(t1, hout, tcp, v_r, status))
+                self.recorder.kpi(t1, {"separation_m": sep, "protective_distance_m": status.protective_distance,
+                                       "stop_distance_m": status.stop_distance,
+                                       "safety_range_m": hout.safety_range, "speed_override": status.override,
+                                       "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
+                                       "stopped": status.stopped})
+            if (n + 1) % self.cfg.human_every == 0:
+                self.recorder.human(t1, self.human.outputs_dict(hout))
+
+    def _clear_the_way(self, hout) -> None:
+        """An idle operator standing where the robot must work steps aside (FMU command 3).
+
+        The SSM monitor would otherwise hold the robot for as long as the operator
+        rests there -- forever, on a product as small as the HDD where every
+        stand-by point lies within the safety range of some task. The operator
+        steps radially away from the robot's task point until the robot can pass
+        at full speed: the larger safety range plus the monitor's margins.
+        """
+        a = self.active["robot"]
+        if a is None or self.active["human"] is not None or self._aside_for == a.task.id:
+            return
+        p = a.task.position
+        c = self.monitor.config
+        clear = self.product.cell.sr2 + c.uncertainty + c.resume_margin + c.slow_band / 2
+        if math.dist(self.hand, p) >= clear:
+            return
+        dx, dy = self.hand[0] - p[0], self.hand[1] - p[1]
+        norm = math.hypot(dx, dy)
+        if norm < 1e-6:  # straight above the task: step toward where the operator came from
+            hs = self.product.cell.human_start
+            dx, dy = hs[0] - p[0], hs[1] - p[1]
+            norm = math.hypot(dx, dy) or 1.0
+        aside = (p[0] + clear * 1.05 * dx / norm, p[1] + clear * 1.05 * dy / norm, max(self.hand[2], p[2]))
+        self.human.set_inputs(target_x=aside[0], target_y=aside[1], target_z=aside[2], command=3)
+        self._aside_for = a.task.id
+        self._emit(self.metrics.steps * self.h, ev.Message(
+            f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot"))
+
+    def _end_task(self, worker: str, t: float, outcome: str, detail: dict[str, Any]) -> None:
+        a = self.active[worker]
+        if a is None:
+            return
+        self.active[worker] = None
+        self._need_round = True
+        tid = a.task.id
+        entry = {"task": tid, "worker": worker, "start_s": round(a.start_s, 6), "end_s": round(t, 6),
+                 "outcome": "done" if outcome == "done" else "failed"}
+        if outcome != "done":
+            entry["reason"] = str(detail.get("reason", outcome))
+        self.metrics.assignments.append(entry)
+        if outcome == "done":
+            self.done.add(tid)
+            self.task_state[tid] = "done"
+            if worker == "robot":
+                self.cell.remove_task(tid)
+            else:
+                self.cell.remove_task(tid)
+                self.last_human_task = tid
+            self._emit(t, ev.TaskFinished(tid, worker, a.start_s, detail))
+            self.planner.observe(PlannerTaskDone(tid, worker, t))  # type: ignore[arg-type]
+        else:
+            self.remaining.append(tid)
+            self.task_state[tid] = "failed"
+            self.fail_count[tid] = self.fail_count.get(tid, 0) + 1
+            self.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))  # type: ignore[arg-type]
+            reason = str(detail.get("reason", outcome))
+            self._emit(t, ev.TaskFailed(tid, worker, a.start_s, reason, detail))
+            self.planner.observe(PlannerTaskFailed(tid, worker, t, reason))  # type: ignore[arg-type]
+
+    def _standby_reached(self, t: float, hout) -> None:
+        p = self.pending_standby
+        self.pending_standby = None
+        actual = [hout.standby_x, hout.standby_y, hout.standby_z] if hasattr(hout, "standby_x") else list(self.hand)
+        err = math.dist(actual, p["predicted"]) if p["predicted"] is not None else None
+        self.metrics.prediction_error.append({"round": p["round"], "task": p["task"],
+                                              "error_m": None if err is None else round(err, 6)})
+        self._emit(t, ev.StandbyObserved(p["task"], p["round"], [float(x) for x in actual], p["predicted"],
+                                         err, getattr(hout, "standby_direction", None), p["predicted_direction"]))
+
+    # -- robot ------------------------------------------------------------------------------
+    def _robot_start(self, task: Task, t: float) -> None:
+        from twin.tool_actions import PartRemoval, ScrewdriverAction
+
+        if task.kind == "screw":
+            action = ScrewdriverAction(self.driver, self.emulator, task)
+        else:
+            action = PartRemoval(task, self.rng)
+        status = self.executor.start(task, action)
+        if not status.busy:  # unreachable: reported at once, nothing moved
+            self._robot_result = status.outcome
+
+    def _robot_advance(self, n: int, override: float):
+        """MuJoCo substeps of one macro step; returns (outcome, detail) when the robot task ended."""
+        result = getattr(self, "_robot_result", None)
+        self._robot_result = None
+        sub = int(round(self.h / self.cell.timestep))
+        was_busy = self.executor.status.busy
+        if not was_busy:
+            # The arm holds its last reference: nothing for the controller to do, physics only.
+            self.cell.step(sub)
+            sub = 0
+        for k in range(sub):
+            tk = (n * sub + k + 1) * self.cell.timestep
+            status = self.executor.step(tk, override)
+            self.cell.step(1)
+            if was_busy and not status.busy and result is None:
+                result = status.outcome
+                was_busy = False
+        if result is None or self.active["robot"] is None:
+            return None
+        detail = dict(result.detail)
+        if result.reason:
+            detail["reason"] = result.reason
+        return result.status, detail
+
+    def _can_exchange(self, t: float) -> list[ev.CanFrame]:
+        if self.emulator is not None:
+            self.emulator.step(t)
+        self.driver.step(t)
+        frames = self.driver.drain_log()
+        self.metrics.can_frames += len(frames)
+        return [ev.CanFrame(f.t, f.arbitration_id, f.data, f.direction, f.name, f.signals) for f in frames]
+
+    # -- recording ---------------------------------------------------------------------------
+    def _open_logs(self) -> None:
+        if not (self.cfg.logging and self.out_dir):
+            return
+        from twin.cell.description import URDF
+        from twin.recorder import Recorder
+        from twin.recorder.mcap_sink import McapSink
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        positions = {t.id: t.position for t in self.product.tasks}
+        sinks = [McapSink(self.out_dir / "run.mcap", positions)]
+        if self.cfg.rerun:
+            from twin.recorder.rerun_sink import RerunSink
+
+            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
+        self.recorder = Recorder(sinks)
+        self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
+        self.recorder.start(self.metadata())
+
+    def metadata(self) -> dict[str, dict[str, Any]]:
+        cfg = asdict(self.cfg)
+        return {
+            "scenario": {"name": self.scenario.name, "path": str(self.scenario.path),
+                         "toml": json.dumps(self.scenario.raw, sort_keys=True),
+                         "cell": json.dumps(asdict(self.product.cell), sort_keys=True)},
+            "config": {"run_id": self.run_id, **{k: json.dumps(v, sort_keys=True) for k, v in cfg.items()}},
+        }
+
+    def _emit(self, t: float, record: ev.Record) -> None:
+        if self.recorder is not None:
+            self.recorder.event(t, record)
+
+    def _frame(self, t: float, hout, tcp, v_r: float, status) -> ev.Frame:
+        poses = {name: (tuple(float(x) for x in p), tuple(float(x) for x in q))
+                 for name, (p, q) in self.cell.link_poses().items()}
+        return ev.Frame(
+            t=t, q=[float(x) for x in self.cell.joint_positions()], link_poses=poses,
+            tcp=tuple(float(x) for x in tcp), tcp_speed=v_r, hand=self.hand, hand_speed=hout.hand_speed_now,
+            safety_range=hout.safety_range, separation=status.separation,
+            protective_distance=status.stop_distance, speed_override=status.override, human_state=hout.state,
+            robot_phase=str(self.executor.phase), task_states=dict(self.task_state),
+        )
+
+    def _estimate(self) -> float:
+        from planner.evaluator import run_planner
+
+        try:
+            res = run_planner(self.product, "greedy-v1", seed=self.cfg.seed)
+            return max(res.makespan_s * 1.3, 10.0)
+        except Exception:  # noqa: BLE001 - only a progress-bar estimate
+            return 120.0
+
+    def _finish(self, wall0: float, interrupted: bool, reason: str) -> dict[str, Any]:
+        if getattr(self, "_summary", None) is not None:
+            return self._summary
+        wall = time.perf_counter() - wall0
+        makespan = getattr(self, "makespan", 0.0) or self.metrics.steps * self.h
+        summary = self.metrics.summary(
+            makespan=makespan, protective_stops=self.monitor.stops,
+            time_in_stop_s=self.monitor.time_in_stop_steps * self.h, wall_s=wall, interrupted=interrupted,
+            finished=reason == "finished", reason=reason,
+            extra={"run_id": self.run_id, "mode": self.product.cell.mode,
+                   "can_stats": dict(getattr(self.driver, "stats", {}) or {})},
+        )
+        try:
+            if self.recorder is not None:
+                t_end = self.metrics.steps * self.h
+                self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
+                # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
+                # deterministic; what depends on the wall clock goes into a metadata record of its own.
+                self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
+                self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
+                self.recorder.close()
+        finally:
+            if getattr(self, "can_log", None) is not None:
+                self.can_log.close()
+            for bus in (self.bus, self.emu_bus):
+                if bus is not None:
+                    bus.shutdown()
+            if hasattr(self.human, "terminate"):
+                self.human.terminate()
+            if self.out_dir is not None:
+                self.out_dir.mkdir(parents=True, exist_ok=True)
+                tmp = self.out_dir / "summary.json.tmp"
+                tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
+                tmp.replace(self.out_dir / "summary.json")
+        self._summary = summary
+        return summary
+
+
+def _raise_interrupt(signum, frame) -> None:  # noqa: ARG001
+    raise KeyboardInterrupt

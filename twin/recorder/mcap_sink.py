@@ -1,0 +1,186 @@
+"""MCAP sink: Foxglove protobuf schemas where one exists, JSON schema channels otherwise.
+
+Topics (docs/ARCHITECTURE.md): ``/tf`` (``foxglove.FrameTransforms``: every
+robot link, the TCP and the hand), ``/scene`` (``foxglove.SceneUpdate``: tasks
+coloured by state, the hand's safety sphere, the robot's protective sphere),
+``/log`` (``foxglove.Log``), and JSON channels ``/events`` (every record of
+the event vocabulary, for offline review), ``/planner/decision``, ``/kpi``,
+``/can`` and ``/human``. The resolved scenario and configuration are MCAP
+metadata records (``scenario``, ``config``), so a run can be reproduced from
+its log alone. Log times are simulated time in nanoseconds.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.Log_pb2 import Log
+from foxglove_schemas_protobuf.Pose_pb2 import Pose
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import register_schema
+
+from twin.events import CanFrame, DecisionMade, Frame, Record
+
+WORLD = "world"
+STATE_COLOURS = {
+    "pending": (0.1, 0.1, 0.1, 1.0),
+    "active": (0.1, 0.4, 1.0, 1.0),
+    "done": (0.6, 0.6, 0.6, 0.4),
+    "failed": (1.0, 0.2, 0.1, 1.0),
+}
+
+JSON_SCHEMAS: dict[str, dict[str, Any]] = {
+    "/events": {"type": "object", "properties": {"kind": {"type": "string"}, "t_s": {"type": "number"}},
+                "required": ["kind", "t_s"]},
+    "/planner/decision": {"type": "object", "properties": {
+        "round": {"type": "integer"}, "decision": {"type": "array"}, "preview": {"type": "array"},
+        "cost": {"type": ["number", "null"]}}},
+    "/kpi": {"type": "object", "properties": {
+        "t_s": {"type": "number"}, "separation_m": {"type": "number"}, "protective_distance_m": {"type": "number"},
+        "stop_distance_m": {"type": "number"}, "safety_range_m": {"type": "number"},
+        "speed_override": {"type": "number"}, "tcp_speed": {"type": "number"}}},
+    "/can": {"type": "object", "properties": {
+        "t_s": {"type": "number"}, "id": {"type": "integer"}, "name": {"type": "string"},
+        "direction": {"type": "string"}, "data_hex": {"type": "string"}, "signals": {"type": "object"}}},
+    "/human": {"type": "object", "properties": {"t_s": {"type": "number"}}},
+}
+
+
+def _ns(t: float) -> int:
+    return int(round(t * 1e9))
+
+
+def _stamp(t: float) -> Timestamp:
+    ns = _ns(t)
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+class McapSink:
+    def __init__(self, path: Path, task_positions: dict[str, tuple[float, float, float]], *,
+                 task_radius: float = 0.006):
+        self.path = Path(path)
+        self._fh = open(self.path, "wb")
+        self.writer = Writer(self._fh, compression=CompressionType.ZSTD, chunk_size=512 * 1024)
+        self.writer.start(profile="", library="hrc-twin")
+        self.channels: dict[str, int] = {}
+        self.seq: dict[str, int] = {}
+        for topic, cls in (("/tf", FrameTransforms), ("/scene", SceneUpdate), ("/log", Log)):
+            sid = register_schema(self.writer, cls)
+            self.channels[topic] = self.writer.register_channel(topic=topic, message_encoding="protobuf",
+                                                                schema_id=sid)
+        for topic, schema in JSON_SCHEMAS.items():
+            sid = self.writer.register_schema(name=topic.strip("/").replace("/", "."), encoding="jsonschema",
+                                              data=json.dumps(schema).encode())
+            self.channels[topic] = self.writer.register_channel(topic=topic, message_encoding="json",
+                                                                schema_id=sid)
+        self.task_positions = task_positions
+        self.task_radius = task_radius
+        self._last_states: dict[str, str] | None = None
+        self._last_scene_t = -1.0
+        self._closed = False
+        self.messages = 0
+
+    # -- plumbing ------------------------------------------------------------------------
+    def _write(self, topic: str, t: float, data: bytes) -> None:
+        n = self.seq.get(topic, 0)
+        self.seq[topic] = n + 1
+        ns = _ns(t)
+        self.writer.add_message(channel_id=self.channels[topic], log_time=ns, publish_time=ns, data=data, sequence=n)
+        self.messages += 1
+
+    def _json(self, topic: str, t: float, obj: dict[str, Any]) -> None:
+        self._write(topic, t, json.dumps(obj, separators=(",", ":"), sort_keys=True).encode())
+
+    # -- sink API ------------------------------------------------------------------------
+    def start(self, meta: dict[str, Any]) -> None:
+        for name, data in meta.items():
+            self.writer.add_metadata(name, {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+                                            for k, v in data.items()})
+
+    def metadata(self, name: str, data: dict[str, Any]) -> None:
+        self.writer.add_metadata(name, {k: v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+                                        for k, v in data.items()})
+
+    def event(self, t: float, record: Record) -> None:
+        payload = record.to_json()
+        payload["t_s"] = t
+        self._json("/events", t, payload)
+        if isinstance(record, DecisionMade):
+            self._json("/planner/decision", t, payload)
+        log = Log(timestamp=_stamp(t), level=record.level, message=record.text(), name=record.kind)
+        self._write("/log", t, log.SerializeToString())
+
+    def can(self, frame: CanFrame) -> None:
+        self._json("/can", frame.t, frame.to_json())
+
+    def human(self, t: float, outputs: dict[str, float]) -> None:
+        self._json("/human", t, {"t_s": t, **outputs})
+
+    def kpi(self, t: float, values: dict[str, Any]) -> None:
+        self._json("/kpi", t, {"t_s": t, **values})
+
+    def frame(self, frame: Frame) -> None:
+        t = frame.t
+        stamp = _stamp(t)
+        msg = FrameTransforms()
+        for child, (p, q) in frame.link_poses.items():
+            msg.transforms.append(FrameTransform(
+                timestamp=stamp, parent_frame_id=WORLD, child_frame_id=child,
+                translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0])))
+        for name, p in (("tcp", frame.tcp), ("hand", frame.hand)):
+            msg.transforms.append(FrameTransform(
+                timestamp=stamp, parent_frame_id=WORLD, child_frame_id=name,
+                translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(w=1.0)))
+        self._write("/tf", t, msg.SerializeToString())
+        if frame.task_states != self._last_states or t - self._last_scene_t >= 0.1:
+            self._scene(frame)
+
+    def _scene(self, frame: Frame) -> None:
+        t = frame.t
+        stamp = _stamp(t)
+        up = SceneUpdate()
+        tasks = SceneEntity(timestamp=stamp, frame_id=WORLD, id="tasks")
+        for tid, state in frame.task_states.items():
+            p = self.task_positions[tid]
+            r, g, b, a = STATE_COLOURS.get(state, STATE_COLOURS["pending"])
+            d = 2 * self.task_radius
+            tasks.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
+                                                           orientation=Quaternion(w=1.0)),
+                                                 size=Vector3(x=d, y=d, z=d), color=Color(r=r, g=g, b=b, a=a)))
+        hand = SceneEntity(timestamp=stamp, frame_id=WORLD, id="hand_safety_range")
+        d = 2 * frame.safety_range
+        hp = frame.hand
+        hand.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(x=hp[0], y=hp[1], z=hp[2]),
+                                                      orientation=Quaternion(w=1.0)),
+                                            size=Vector3(x=d, y=d, z=d), color=Color(r=1.0, g=0.8, b=0.1, a=0.25)))
+        robot = SceneEntity(timestamp=stamp, frame_id=WORLD, id="protective_distance")
+        d = 2 * frame.protective_distance
+        tp = frame.tcp
+        colour = Color(r=1.0, g=0.1, b=0.1, a=0.2) if frame.speed_override == 0 else Color(r=0.1, g=0.8, b=0.2, a=0.12)
+        robot.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(x=tp[0], y=tp[1], z=tp[2]),
+                                                       orientation=Quaternion(w=1.0)),
+                                             size=Vector3(x=d, y=d, z=d), color=colour))
+        up.entities.extend([tasks, hand, robot])
+        self._write("/scene", t, up.SerializeToString())
+        self._last_states = dict(frame.task_states)
+        self._last_scene_t = t
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self.writer.finish()
+        finally:
+            self._fh.close()

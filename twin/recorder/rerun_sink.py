@@ -1,0 +1,152 @@
+"""Rerun sink: ``run.rrd`` with the URDF robot animated on a ``sim_time`` timeline.
+
+Continuous data (joint angles, hand and tool positions, separation, S_p,
+speed override) is buffered and sent with ``send_columns`` in blocks, which
+is two orders of magnitude cheaper than one ``rr.log`` per sample; discrete
+events (decisions, task state changes, stops) are logged as they happen.
+The recording carries the blueprint of ``twin.recorder.blueprint`` so the
+viewer opens on the 3D cell, the distance plots and the text log.
+"""
+
+from __future__ import annotations
+
+import os
+import sysconfig
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.urdf as rru
+
+from twin.events import CanFrame, DecisionMade, Frame, ProtectiveStop, Record, SafetyViolation
+from twin.recorder.blueprint import blueprint
+
+STATE_COLOURS = {
+    "pending": (25, 25, 25),
+    "active": (30, 100, 255),
+    "done": (160, 160, 160),
+    "failed": (255, 50, 30),
+}
+FLUSH_EVERY = 500
+
+
+def _package_root() -> str:
+    return str(Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share")
+
+
+class RerunSink:
+    def __init__(self, path: Path, run_id: str, task_positions: dict[str, tuple[float, float, float]],
+                 urdf_path: Path | None = None):
+        self.path = Path(path)
+        self.rec = rr.RecordingStream("hrc-twin", recording_id=run_id)
+        self.rec.save(str(self.path))
+        self.task_ids = list(task_positions)
+        self.task_xyz = np.array([task_positions[t] for t in self.task_ids], dtype=np.float32)
+        self.urdf_path = urdf_path
+        self.joints: list[Any] = []
+        self._buf: dict[str, list] = {k: [] for k in ("t", "q", "hand", "tcp", "sr", "sep", "sp", "stop", "ovr")}
+        self._last_states: dict[str, str] | None = None
+        self._closed = False
+
+    def start(self, meta: dict[str, Any]) -> None:
+        rec = self.rec
+        rec.send_blueprint(blueprint())
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        if self.urdf_path is not None:
+            os.environ.setdefault("ROS_PACKAGE_PATH", _package_root())
+            rec.log_file_from_path(self.urdf_path, static=True)
+            tree = rru.UrdfTree.from_file_path(self.urdf_path)
+            self.joints = [j for j in tree.joints() if j.joint_type in ("revolute", "continuous")]
+        rec.log("world/tasks", rr.Points3D(self.task_xyz, radii=0.006, labels=self.task_ids,
+                                           colors=[STATE_COLOURS["pending"]] * len(self.task_ids)), static=False)
+        scenario = meta.get("scenario", {})
+        rec.log("log/run", rr.TextLog(f"scenario {scenario.get('name', '?')}", level=rr.TextLogLevel.INFO))
+
+    def event(self, t: float, record: Record) -> None:
+        rec = self.rec
+        rec.set_time("sim_time", duration=t)
+        level = {1: rr.TextLogLevel.DEBUG, 2: rr.TextLogLevel.INFO, 3: rr.TextLogLevel.WARN,
+                 4: rr.TextLogLevel.ERROR}.get(record.level, rr.TextLogLevel.INFO)
+        path = "log/decisions" if isinstance(record, DecisionMade) else "log/events"
+        rec.log(path, rr.TextLog(record.text(), level=level))
+        if isinstance(record, DecisionMade) and record.predicted_human:
+            rec.log("world/predicted_hand", rr.Points3D([record.predicted_human], radii=0.008,
+                                                        colors=[(120, 120, 255)]))
+        if isinstance(record, (ProtectiveStop, SafetyViolation)):
+            rec.log("log/safety", rr.TextLog(record.text(), level=level))
+
+    def can(self, frame: CanFrame) -> None:
+        return None  # CAN traffic goes to MCAP and can.log; the viewer shows it through the text log only.
+
+    def human(self, t: float, outputs: dict[str, float]) -> None:
+        return None
+
+    def kpi(self, t: float, values: dict[str, Any]) -> None:
+        return None
+
+    def frame(self, frame: Frame) -> None:
+        b = self._buf
+        b["t"].append(frame.t)
+        b["q"].append(frame.q)
+        b["hand"].append(frame.hand)
+        b["tcp"].append(frame.tcp)
+        b["sr"].append(frame.safety_range)
+        b["sep"].append(frame.separation)
+        b["sp"].append(frame.protective_distance)
+        b["ovr"].append(frame.speed_override)
+        if frame.task_states != self._last_states:
+            self.rec.set_time("sim_time", duration=frame.t)
+            colours = [STATE_COLOURS.get(frame.task_states.get(t, "pending"), STATE_COLOURS["pending"])
+                       for t in self.task_ids]
+            self.rec.log("world/tasks", rr.Points3D(self.task_xyz, radii=0.006, labels=self.task_ids,
+                                                    colors=colours))
+            self._last_states = dict(frame.task_states)
+        if len(b["t"]) >= FLUSH_EVERY:
+            self._flush()
+
+    def _flush(self) -> None:
+        b = self._buf
+        n = len(b["t"])
+        if n == 0:
+            return
+        rec = self.rec
+        idx = [rr.TimeColumn("sim_time", duration=np.asarray(b["t"]))]
+        ones = [1] * n
+        hand = np.asarray(b["hand"], dtype=np.float32)
+        tcp = np.asarray(b["tcp"], dtype=np.float32)
+        sr = np.asarray(b["sr"], dtype=np.float32)
+        rec.send_columns("world/hand", indexes=idx,
+                         columns=rr.Points3D.columns(positions=hand, radii=np.full(n, 0.012, np.float32),
+                                                     colors=np.tile(np.array([[255, 180, 40]], np.uint8), (n, 1))
+                                                     ).partition(ones))
+        rec.send_columns("world/hand/safety_range", indexes=idx,
+                         columns=rr.Ellipsoids3D.columns(centers=hand, half_sizes=np.repeat(sr[:, None], 3, axis=1))
+                         .partition(ones))
+        rec.send_columns("world/tcp", indexes=idx,
+                         columns=rr.Points3D.columns(positions=tcp, radii=np.full(n, 0.006, np.float32)
+                                                     ).partition(ones))
+        for name, key in (("separation", "sep"), ("protective_distance", "sp"), ("safety_range", "sr"),
+                          ("speed_override", "ovr")):
+            rec.send_columns(f"plots/{name}", indexes=idx,
+                             columns=rr.Scalars.columns(scalars=np.asarray(b[key], dtype=np.float64)))
+        if self.joints:
+            q = np.asarray(b["q"], dtype=np.float64)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                for k, joint in enumerate(self.joints[: q.shape[1]]):
+                    rec.send_columns(f"world/robot_joints/{joint.name}", indexes=idx,
+                                     columns=joint.compute_transform_columns(q[:, k].tolist(), clamp=False))
+        for k in b:
+            b[k] = []
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._flush()
+        finally:
+            self.rec.flush()
+            self.rec.disconnect()

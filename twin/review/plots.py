@@ -1,0 +1,218 @@
+"""Matplotlib (Agg) figures of a run, drawn from its log alone.
+
+Each function takes the data it draws and a path, writes one PNG and returns
+the path. Colours: human tasks orange, robot tasks blue, failures red,
+protective stops grey bands -- the same everywhere in the report.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Circle, Patch  # noqa: E402
+
+from twin.review.log import RunLog, SceneSample, TfSample  # noqa: E402
+
+WORKER_COLOURS = {"human": "#e08a2c", "robot": "#3a6fb0"}
+FAIL_COLOUR = "#c62828"
+STOP_COLOUR = "#9e9e9e"
+STATE_COLOURS = {"pending": "#333333", "active": "#1e64ff", "done": "#bdbdbd", "failed": FAIL_COLOUR}
+DPI = 110
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
+          stops: Sequence[tuple[float, float]], end_s: float, path: Path, title: str = "") -> Path:
+    """Human and robot tasks over simulated time (001 Fig. 15 style).
+
+    Args:
+        bars: ``{task, worker, start_s, end_s, outcome}`` (an attempt still running has ``outcome="running"``).
+        rounds: ``{round, t_s, replan}`` -- every planning round is a tick; a re-plan (the round right after a
+            failure) a red dashed line.
+        stops: protective stops as ``(start_s, end_s)``.
+        end_s: the end of the time axis.
+    """
+    fig, ax = plt.subplots(figsize=(11, 2.9))
+    rows = {"robot": 0, "human": 1}
+    for s0, s1 in stops:
+        ax.axvspan(s0, s1, color=STOP_COLOUR, alpha=0.35, lw=0, zorder=0)
+    for b in bars:
+        y = rows[b["worker"]]
+        failed = b["outcome"] not in ("done", "running")
+        colour = FAIL_COLOUR if failed else WORKER_COLOURS[b["worker"]]
+        width = max(b["end_s"] - b["start_s"], 1e-3)
+        ax.barh(y, width, left=b["start_s"], height=0.6, color=colour, edgecolor="black", lw=0.6,
+                hatch="///" if failed else ("..." if b["outcome"] == "running" else None), zorder=2)
+        box = {"facecolor": "white", "alpha": 0.85, "lw": 0, "pad": 1.0} if failed or b["outcome"] == "running" else None
+        ax.text(b["start_s"] + width / 2, y, str(b["task"]), ha="center", va="center", fontsize=8,
+                color="black" if box else "white", bbox=box, zorder=3)
+    for r in rounds:
+        if r.get("replan"):
+            ax.axvline(r["t_s"], color=FAIL_COLOUR, ls="--", lw=1.0, zorder=1)
+        ax.plot([r["t_s"]], [1.55], marker="v", color="#555555", ms=4, zorder=3)
+    ax.set_yticks([0, 1], ["robot", "human"])
+    ax.set_ylim(-0.6, 1.75)
+    ax.set_xlim(0, max(end_s, 1e-3) * 1.01)
+    ax.set_xlabel("simulated time [s]")
+    ax.grid(axis="x", alpha=0.3)
+    handles = [Patch(color=WORKER_COLOURS["human"], label="human task"),
+               Patch(color=WORKER_COLOURS["robot"], label="robot task"),
+               Patch(facecolor=FAIL_COLOUR, hatch="///", edgecolor="black", label="failed attempt"),
+               Patch(facecolor="white", hatch="...", edgecolor="black", label="running at the end"),
+               Patch(color=STOP_COLOUR, alpha=0.35, label="protective stop"),
+               plt.Line2D([], [], color=FAIL_COLOUR, ls="--", label="re-plan"),
+               plt.Line2D([], [], color="#555555", marker="v", ls="", label="planning round")]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=7, fontsize=8, frameon=False)
+    if title:
+        ax.set_title(title, fontsize=10)
+    return _save(fig, path)
+
+
+def distances(log: RunLog, stops: Sequence[tuple[float, float]], path: Path) -> Path:
+    """Separation vs the protective distance S_p, the stop distance and the human's safety range."""
+    k = log.kpi
+    t = k["t_s"]
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 4.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    for s0, s1 in stops:
+        for a in (ax, ax2):
+            a.axvspan(s0, s1, color=STOP_COLOUR, alpha=0.35, lw=0)
+    if len(t):
+        ax.plot(t, k["separation_m"], color="black", lw=1.2, label="separation (hand to tool)")
+        ax.plot(t, k["protective_distance_m"], color="#c62828", lw=1.0, label="protective distance $S_p$ (ISO/TS 15066)")
+        ax.plot(t, k["stop_distance_m"], color="#c62828", lw=0.8, ls=":", label="stop distance")
+        ax.plot(t, k["safety_range_m"], color=WORKER_COLOURS["human"], lw=1.0, ls="--",
+                label="human safety range SR (001 Eq. 1)")
+        ax2.plot(t, k["speed_override"], color=WORKER_COLOURS["robot"], lw=1.0)
+        top = float(np.nanpercentile(k["separation_m"], 98)) if np.isfinite(k["separation_m"]).any() else 1.0
+        ax.set_ylim(0, max(top * 1.1, float(np.nanmax(k["stop_distance_m"])) * 1.2, 0.1))
+    ax.set_ylabel("distance [m]")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    ax2.set_ylabel("speed\noverride")
+    ax2.set_ylim(-0.05, 1.05)
+    ax2.set_xlabel("simulated time [s]")
+    ax2.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def _nearest(samples: Sequence[TfSample] | Sequence[SceneSample], t: float):
+    if not samples:
+        return None
+    times = np.array([s.t for s in samples])
+    return samples[int(np.argmin(np.abs(times - t)))]
+
+
+def top_view(log: RunLog, snapshots: Sequence[dict[str, Any]], task_ids: Sequence[str], path: Path) -> Path:
+    """Top-view (x-y) snapshots of chosen rounds: tasks by state, robot arm, tool, hand, predicted stand-by.
+
+    Args:
+        snapshots: ``{round, t_s, decision, predicted_human}`` per panel (the planner's view at that round).
+        task_ids: task ids in the order of the ``/scene`` task spheres.
+    """
+    n = max(len(snapshots), 1)
+    cols = min(n, 4)
+    rows_ = math.ceil(n / cols)
+    all_pts = [p for s in log.scene[:1] for p in s.task_positions]
+    all_pts += [s.frames[f] for s in log.tf[:: max(1, len(log.tf) // 200)] for f in ("hand", "tcp") if f in s.frames]
+    if all_pts:
+        xy = np.array(all_pts)[:, :2]
+        lo, hi = xy.min(axis=0) - 0.08, xy.max(axis=0) + 0.08
+    else:
+        lo, hi = np.array([0.0, -0.5]), np.array([1.0, 0.5])
+    aspect = float((hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-6))
+    panel_w = 3.4
+    fig, axes = plt.subplots(rows_, cols, figsize=(panel_w * cols, (panel_w * min(aspect, 2.0) + 0.7) * rows_ + 0.3),
+                             squeeze=False)
+    for i, ax in enumerate(axes.flat):
+        if i >= len(snapshots):
+            ax.axis("off")
+            continue
+        snap = snapshots[i]
+        t = snap["t_s"]
+        scene = _nearest(log.scene, t)
+        tf = _nearest(log.tf, t)
+        if scene is not None:
+            for j, (p, st) in enumerate(zip(scene.task_positions, scene.task_states, strict=False)):
+                ax.plot(p[0], p[1], "o", color=STATE_COLOURS.get(st, "#333333"), ms=7, mec="black", mew=0.4)
+                if j < len(task_ids):
+                    ax.annotate(task_ids[j], (p[0], p[1]), xytext=(4, 4), textcoords="offset points", fontsize=7)
+        if tf is not None:
+            links = [v for k_, v in tf.frames.items() if k_ not in ("tcp", "hand")]
+            if links:
+                arm = np.array(links + ([tf.frames["tcp"]] if "tcp" in tf.frames else []))
+                ax.plot(arm[:, 0], arm[:, 1], "-", color=WORKER_COLOURS["robot"], lw=2.5, alpha=0.6)
+            if "tcp" in tf.frames:
+                p = tf.frames["tcp"]
+                ax.plot(p[0], p[1], "s", color=WORKER_COLOURS["robot"], ms=7, label="tool")
+            if "hand" in tf.frames:
+                p = tf.frames["hand"]
+                ax.plot(p[0], p[1], "o", color=WORKER_COLOURS["human"], ms=8, label="hand")
+                sr = scene.safety_range_m if scene is not None else None
+                if sr:
+                    ax.add_patch(Circle((p[0], p[1]), sr, color=WORKER_COLOURS["human"], alpha=0.15))
+        pred = snap.get("predicted_human")
+        if pred:
+            ax.plot(pred[0], pred[1], "x", color="black", ms=8, mew=2, label="predicted stand-by")
+        dec = ", ".join(f"{a['task']}->{a['worker'][0].upper()}" for a in snap.get("decision", [])) or "wait"
+        ax.set_title(f"round {snap['round']}  t={t:.1f} s\n{dec}", fontsize=8)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal")
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.legend(fontsize=6, loc="lower left")
+    fig.suptitle("top view (x right, y up, metres); tasks: black pending, blue active, grey done, red failed",
+                 fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def can_traffic(counts: dict[str, int], path: Path) -> Path:
+    """Horizontal bars: frames per CAN message name and direction."""
+    labels = list(counts) or ["(no frames)"]
+    values = [counts[k] for k in counts] or [0]
+    fig, ax = plt.subplots(figsize=(7, 0.45 * len(labels) + 1.0))
+    ax.barh(labels, values, color=WORKER_COLOURS["robot"])
+    for y, v in enumerate(values):
+        ax.text(v, y, f" {v}", va="center", fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("frames")
+    ax.grid(axis="x", alpha=0.3)
+    return _save(fig, path)
+
+
+def bars(labels: Sequence[str], series: dict[str, Sequence[float | None]], path: Path) -> Path:
+    """One small bar chart per KPI across runs (``twin compare``)."""
+    keys = list(series)
+    cols = min(len(keys), 3) or 1
+    rows_ = max(1, math.ceil(len(keys) / cols))
+    fig, axes = plt.subplots(rows_, cols, figsize=(4.2 * cols, 0.3 * len(labels) + 2.6 * rows_), squeeze=False)
+    y = np.arange(len(labels))
+    for i, ax in enumerate(axes.flat):
+        if i >= len(keys):
+            ax.axis("off")
+            continue
+        vals = [np.nan if v is None else float(v) for v in series[keys[i]]]
+        ax.barh(y, vals, color=WORKER_COLOURS["robot"])
+        ax.set_yticks(y, labels if i % cols == 0 else [""] * len(labels), fontsize=7)
+        ax.invert_yaxis()
+        ax.set_title(keys[i], fontsize=9)
+        ax.tick_params(axis="x", labelsize=7)
+        ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)

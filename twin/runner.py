@@ -1,0 +1,109 @@
+"""Resolve a run's configuration, run the twin with a progress bar, print the KPI table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+REPO_LOGS = Path("logs")
+
+
+def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
+                   bus="virtual", channel=None, external_emulator=False, logging=True, rerun=True,
+                   max_sim_time=1800.0):
+    from twin.cli import fail
+    from twin.orchestrator import TwinConfig
+    from twin.scenario import load
+
+    sc = load(scenario)
+    planner_config: dict[str, Any] = {}
+    planner_id = planner or sc.run.planner
+    if plan is not None:
+        if not Path(plan).is_file():
+            fail(f"{plan}: plan: no such file")
+        planner_id = "fixed-plan-v1"
+        planner_config["plan"] = str(plan)
+    if horizon is not None:
+        planner_config["horizon"] = horizon
+    from planner.registry import load_class
+
+    load_class(planner_id)  # unknown ids fail here with a clear line
+    cfg = TwinConfig(
+        planner=planner_id, predictor=predictor or sc.run.predictor,
+        seed=sc.run.seed if seed is None else seed, planner_config=planner_config,
+        macro_step=sc.run.macro_step, mode=mode, logging=logging, rerun=rerun, max_sim_time=max_sim_time,
+        bus=bus, bus_channel=channel or ("239.74.163.2" if bus == "udp_multicast" else
+                                         "can0" if bus == "socketcan" else "hrc-twin-screwdriver"),
+        external_emulator=external_emulator,
+    )
+    return sc, cfg
+
+
+def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
+    from twin.cli import fail
+    from twin.orchestrator import Twin, TwinError
+
+    console = Console(stderr=True)
+    sc, cfg = resolve_config(scenario, **kw)
+    run_id = f"{sc.name}-{cfg.planner}-s{cfg.seed}"
+    out_dir = Path(out) if out else REPO_LOGS / run_id
+    try:
+        twin = Twin(sc, cfg, out_dir=out_dir if cfg.logging or True else None, run_id=run_id)
+    except TwinError as exc:
+        fail(f"{sc.path}: {exc}")
+    if quiet:
+        summary = twin.run()
+    else:
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"),
+                      TimeElapsedColumn(), console=console, transient=False) as bar:
+            job = bar.add_task(f"{sc.name} / {cfg.planner}", total=100.0, status="")
+
+            def progress(t: float, estimate: float) -> None:
+                bar.update(job, completed=min(99.0, 100.0 * t / estimate), status=f"sim {t:6.1f} s")
+
+            summary = twin.run(progress)
+            bar.update(job, completed=100.0, status=f"sim {summary['sim_time_s']:.1f} s")
+    print_summary(summary, out_dir)
+    return summary
+
+
+def print_summary(s: dict[str, Any], out_dir: Path) -> None:
+    console = Console()
+    table = Table(title=f"{s['scenario']} / {s['planner']} / seed {s['seed']}")
+    table.add_column("KPI")
+    table.add_column("value", justify="right")
+    rows = [
+        ("makespan", f"{s['makespan_s']:.2f} s"),
+        ("safety index S (001 Eq. 12)", f"{s['safety_index']:.4f}"),
+        ("tasks done / failed attempts", f"{s['tasks_done']} / {s['tasks_failed']}"),
+        ("min separation", f"{s['min_separation_m']:.3f} m" if s["min_separation_m"] is not None else "-"),
+        ("protective stops", str(s["protective_stops"])),
+        ("time in stop", f"{s['time_in_stop_s']:.2f} s"),
+        ("unsafe assignments", str(s["unsafe_assignments"])),
+        ("violations", str(len(s["violations"]))),
+        ("idle human / robot", f"{s['idle_time_s']['human']:.1f} / {s['idle_time_s']['robot']:.1f} s"),
+        ("hand path", f"{s['hand_path_length_m']:.3f} m"),
+        ("real-time factor", f"{s['rtf']:.1f}x" if s["rtf"] else "-"),
+        ("interrupted", str(s["interrupted"])),
+    ]
+    errs = [e["error_m"] for e in s["prediction_error_m"] if e["error_m"] is not None]
+    if errs:
+        rows.insert(4, ("mean prediction error", f"{sum(errs) / len(errs):.3f} m over {len(errs)} stand-bys"))
+    for k, v in rows:
+        table.add_row(k, v)
+    console.print(table)
+    for name in ("run.mcap", "run.rrd", "summary.json", "can.log"):
+        p = out_dir / name
+        if p.exists():
+            console.print(f"  wrote {p}")
+    if s["end_reason"] != "finished":
+        console.print(f"[yellow]run ended: {s['end_reason']}[/yellow]")
+
+
+def load_summary(run_dir: Path) -> dict[str, Any]:
+    return json.loads((Path(run_dir) / "summary.json").read_text())
