@@ -78,6 +78,9 @@ class TwinConfig:
     bus: str = "virtual"
     bus_channel: str = "hrc-twin-screwdriver"
     external_emulator: bool = False
+    # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
+    # exactly when the screwdriver emulator runs as its own, real-time process.
+    realtime: bool | None = None
     handover_after: int | None = None  # hand a task the robot keeps failing to the human
     ssm: SSMConfig = field(default_factory=SSMConfig)
 
@@ -160,7 +163,8 @@ class Twin:
             from drivers.screwdriver.emulator import ScrewdriverEmulator
 
             self.emu_bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
-            self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed))
+            # Idle status every 100 ms (10 ms while loosening): the same information, a tenth of the frames.
+            self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed), idle_status_period_s=0.1)
         self.driver = ScrewdriverDriver(self.bus)
 
     def _make_predictor(self):
@@ -225,8 +229,15 @@ class Twin:
         estimate = self._estimate()
         next_progress = 0
         n = 0
+        realtime = self.cfg.external_emulator if self.cfg.realtime is None else self.cfg.realtime
+        wall0 = time.perf_counter()
         while True:
             t = n * h
+            if realtime:
+                # Another process answers on the wall clock: never run ahead of it.
+                ahead = t - (time.perf_counter() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)
             if not self.remaining and not any(self.active.values()):
                 self.makespan = t
                 return "finished"
@@ -367,7 +378,7 @@ class Twin:
         robot_outcome = self._robot_advance(n, self.override)
         new_frames = self._can_exchange(t1)
         tcp = self.cell.tcp_position()
-        v_r = float(self.follower.tcp_speed())
+        v_r = float(self.follower.tcp_speed()) if self.executor.status.busy else 0.0
         # 5. safety
         sep = float(math.dist(hand, tuple(tcp)))
         status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
@@ -388,8 +399,10 @@ class Twin:
             # Drop the command so the next task is a rising edge even at the same target.
             self.human.set_inputs(command=0)
             self._end_task("human", t1, "done", {})
-        if self.pending_standby is not None and self.active["human"] is None and hout.state == 0:
-            self._standby_reached(t1, hout)
+            # The operator picks the stand-by point the moment the work ends (FMU standby_*); it is
+            # what the predictor forecast (000 Sec. III), even if the next order cuts the drift short.
+            if self.pending_standby is not None:
+                self._standby_reached(t1, hout)
         if robot_outcome is not None:
             outcome, detail = robot_outcome
             self._end_task("robot", t1, outcome, detail)
@@ -470,7 +483,7 @@ class Twin:
     def _standby_reached(self, t: float, hout) -> None:
         p = self.pending_standby
         self.pending_standby = None
-        actual = [hout.standby_x, hout.standby_y, hout.standby_z] if hasattr(hout, "standby_x") else list(self.hand)
+        actual = [hout.standby_x, hout.standby_y, hout.standby_z]
         err = math.dist(actual, p["predicted"]) if p["predicted"] is not None else None
         self.metrics.prediction_error.append({"round": p["round"], "task": p["task"],
                                               "error_m": None if err is None else round(err, 6)})
@@ -554,14 +567,13 @@ class Twin:
             self.recorder.event(t, record)
 
     def _frame(self, t: float, hout, tcp, v_r: float, status) -> ev.Frame:
-        poses = {name: (tuple(float(x) for x in p), tuple(float(x) for x in q))
-                 for name, (p, q) in self.cell.link_poses().items()}
+        # Arrays go straight through: the sinks read them element-wise (np.float64 is a float).
         return ev.Frame(
-            t=t, q=[float(x) for x in self.cell.joint_positions()], link_poses=poses,
-            tcp=tuple(float(x) for x in tcp), tcp_speed=v_r, hand=self.hand, hand_speed=hout.hand_speed_now,
+            t=t, q=self.cell.joint_positions(), link_poses=self.cell.link_poses(),
+            tcp=tcp, tcp_speed=v_r, hand=self.hand, hand_speed=hout.hand_speed_now,
             safety_range=hout.safety_range, separation=status.separation,
             protective_distance=status.stop_distance, speed_override=status.override, human_state=hout.state,
-            robot_phase=str(self.executor.phase), task_states=dict(self.task_state),
+            robot_phase=self.executor.phase, task_states=self.task_state,
         )
 
     def _estimate(self) -> float:

@@ -4,7 +4,7 @@ It speaks ``screwdriver.dbc`` on any python-can bus. Two ways to run it:
 
 - **Stepped, in the twin's process** (virtual bus): ``emu.step(t)`` every macro step with the
   simulated time ``t = n*h``. The device integrates its mechanics on a 1 ms tick counter
-  (``n_dev = t / 1 ms``) and sends SD_Status every 10 ms, SD_Heartbeat every 100 ms and one
+  (``n_dev = t / 1 ms``) and sends SD_Status every 10 ms (while idle: ``idle_status_period_s``, by default the same), SD_Heartbeat every 100 ms and one
   extra SD_Status at once after each new command; every frame is stamped with ``t``. Nothing
   reads the wall clock, so a seed gives the same frames every run.
 - **Its own process**, real time: ``python -m drivers.screwdriver.emulator --bus udp_multicast``
@@ -126,6 +126,7 @@ class ScrewdriverEmulator:
         seed: int = 0,
         faults: FaultInjection | None = None,
         status_period_s: float = 0.01,
+        idle_status_period_s: float | None = None,
         heartbeat_period_s: float = 0.1,
         command_timeout_s: float = 0.3,
         job_timeout_s: float = 30.0,
@@ -139,6 +140,9 @@ class ScrewdriverEmulator:
         self.seed = int(seed)
         self.faults = faults or FaultInjection()
         self._status_every = max(1, round(status_period_s / TICK_S))
+        # While no job runs nothing changes, so a device may report more slowly then (None: same rate).
+        idle = status_period_s if idle_status_period_s is None else idle_status_period_s
+        self._idle_status_every = max(1, round(idle / TICK_S))
         self._hb_every = max(1, round(heartbeat_period_s / TICK_S))
         self._cmd_timeout_ticks = round(command_timeout_s / TICK_S)
         self._job_timeout_ticks = round(job_timeout_s / TICK_S)
@@ -355,7 +359,8 @@ class ScrewdriverEmulator:
         self._send(codec.STATUS_ID, self._status_bytes(), t)
 
     def _emit_due(self, t: float) -> None:
-        k = self._n // self._status_every
+        every = self._status_every if self.state == DeviceState.RUNNING else self._idle_status_every
+        k = self._n // every
         if k != self._last_status_k:
             self._last_status_k = k
             self._send_status(t)
@@ -422,7 +427,7 @@ class ScrewdriverEmulator:
 # --------------------------------------------------------------------------- process entry point
 _EPILOG = """\
 In its own process the emulator runs in real time on the monotonic clock: mechanics on a 1 ms
-tick, SD_Status every --status-period and at once after each new command, SD_Heartbeat every
+tick, SD_Status every --status-period while a job runs (--idle-status-period otherwise) and at once after each new command, SD_Heartbeat every
 --heartbeat-period. Which screw the bit sits on comes from SD_Engage frames (id 0x220, sent by
 ScrewdriverDriver.send_engage); a job started with no screw engaged uses --condition.
 
@@ -496,6 +501,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     d.add_argument(
         "--status-period", type=_positive, default=0.01, metavar="S", help="SD_Status period, s (default: %(default)s)"
+    )
+    d.add_argument(
+        "--idle-status-period", type=_positive, default=None, metavar="S",
+        help="SD_Status period while no job runs, s (default: the --status-period)",
     )
     d.add_argument(
         "--heartbeat-period",
@@ -575,6 +584,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         seed=args.seed,
         faults=faults,
         status_period_s=args.status_period,
+        idle_status_period_s=args.idle_status_period,
         heartbeat_period_s=args.heartbeat_period,
         command_timeout_s=args.command_timeout,
         job_timeout_s=args.job_timeout,

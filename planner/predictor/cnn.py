@@ -34,9 +34,10 @@ class DirectionCNN(nn.Module):
        finished, robot) pixel by pixel.
     3. Moment pooling: each feature map is pooled into its mass and its
        first and second moments about the hand (sums of F, F*x, F*y,
-       F*(x^2 + y^2)) -- an average pooling weighted by position. The mean
-       direction of the unfinished tasks and where the robot stands are
-       functions of exactly these numbers.
+       F*(x^2 + y^2)) -- an average pooling weighted by position -- and the
+       moments over the mass (the centroid). The mean direction of the
+       unfinished tasks and where the robot stands are functions of exactly
+       these numbers.
     4. Fully connected layers and the softmax over 8 sectors (000 Fig. 7).
 
     The strong spatial prior is what lets a few thousand parameters learn the
@@ -60,12 +61,14 @@ class DirectionCNN(nn.Module):
             nn.Conv2d(w, w, 1), nn.ReLU(),
         )
         self.head = nn.Sequential(
-            nn.Linear(4 * w, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, N_SECTORS),
+            nn.Linear(7 * w, 64), nn.ReLU(), nn.Linear(64, 64), nn.ReLU(), nn.Linear(64, N_SECTORS),
         )
 
     def pool(self, f: torch.Tensor) -> torch.Tensor:
-        """(N, C, S, S) -> (N, 4C): mass and moments of each feature map about the centre."""
-        return torch.einsum("ncij,mij->ncm", f, self.moments).flatten(1) * self.scale
+        """(N, C, S, S) -> (N, 7C): mass, moments and centroid moments of each feature map about the centre."""
+        m = torch.einsum("ncij,mij->ncm", f, self.moments) * self.scale
+        centroid = m[:, :, 1:] / (m[:, :, :1] + 0.05)
+        return torch.cat([m, centroid], dim=2).flatten(1)
 
     def recentre(self, x: torch.Tensor) -> torch.Tensor:
         """Inverted image (background 0) shifted so the blue dot is at the centre."""

@@ -60,8 +60,8 @@ def confusion(truth: np.ndarray, pred: np.ndarray) -> np.ndarray:
     return m
 
 
-def train(images: np.ndarray, labels: np.ndarray, *, seed: int = 0, epochs: int = 12, batch_size: int = 64,
-          lr: float = 2e-3, width: int = 8, augment: bool = False,
+def train(images: np.ndarray, labels: np.ndarray, *, seed: int = 0, epochs: int = 12, batch_size: int = 32,
+          lr: float = 5e-3, width: int = 8, augment: bool = False,
           progress: Callable[[int, dict[str, float]], None] | None = None) -> TrainResult:
     """Train a ``DirectionCNN`` on uint8 images (N, S, S, 3) and sector labels (N,).
 

@@ -10,7 +10,7 @@ from typing import Any
 import typer
 
 DEFAULT_SAMPLES = 30000
-DEFAULT_EPOCHS = 8
+DEFAULT_EPOCHS = 12
 
 
 def register(app: typer.Typer) -> None:
@@ -105,6 +105,7 @@ def run_training(samples: int, seed: int, out: Path, epochs: int, fmu: Path) -> 
 
         def on_epoch(epoch: int, row: dict[str, float]) -> None:
             bar.update(fit, completed=epoch, info=f"loss {row['loss']:.3f}  val {row['val_acc']:.3f}")
+            bar.console.print(f"epoch {epoch}: loss {row['loss']:.4f}  validation accuracy {row['val_acc']:.4f}")
 
         result = train(data.images, data.labels, seed=seed, epochs=epochs, progress=on_epoch)
     t_total = time.perf_counter() - t_start

@@ -89,6 +89,7 @@ class McapSink:
         self._last_states: dict[str, str] | None = None
         self._last_scene_t = -1.0
         self._closed = False
+        self._tf: FrameTransforms | None = None
         self.messages = 0
 
     # -- plumbing ------------------------------------------------------------------------
@@ -132,16 +133,25 @@ class McapSink:
 
     def frame(self, frame: Frame) -> None:
         t = frame.t
-        stamp = _stamp(t)
-        msg = FrameTransforms()
-        for child, (p, q) in frame.link_poses.items():
-            msg.transforms.append(FrameTransform(
-                timestamp=stamp, parent_frame_id=WORLD, child_frame_id=child,
-                translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(x=q[1], y=q[2], z=q[3], w=q[0])))
-        for name, p in (("tcp", frame.tcp), ("hand", frame.hand)):
-            msg.transforms.append(FrameTransform(
-                timestamp=stamp, parent_frame_id=WORLD, child_frame_id=name,
-                translation=Vector3(x=p[0], y=p[1], z=p[2]), rotation=Quaternion(w=1.0)))
+        ns = _ns(t)
+        msg = self._tf
+        if msg is None or len(msg.transforms) != len(frame.link_poses) + 2:
+            # Built once; later frames only overwrite the numbers (protobuf construction is the cost).
+            msg = self._tf = FrameTransforms()
+            for child in (*frame.link_poses, "tcp", "hand"):
+                msg.transforms.append(FrameTransform(parent_frame_id=WORLD, child_frame_id=child,
+                                                     rotation=Quaternion(w=1.0)))
+        tfs = msg.transforms
+        for k, (p, q) in enumerate(frame.link_poses.values()):
+            tf = tfs[k]
+            tf.timestamp.seconds, tf.timestamp.nanos = divmod(ns, 1_000_000_000)
+            tr, rot = tf.translation, tf.rotation
+            tr.x, tr.y, tr.z = p[0], p[1], p[2]
+            rot.w, rot.x, rot.y, rot.z = q[0], q[1], q[2], q[3]
+        for tf, p in zip(tfs[-2:], (frame.tcp, frame.hand)):
+            tf.timestamp.seconds, tf.timestamp.nanos = divmod(ns, 1_000_000_000)
+            tr = tf.translation
+            tr.x, tr.y, tr.z = p[0], p[1], p[2]
         self._write("/tf", t, msg.SerializeToString())
         if frame.task_states != self._last_states or t - self._last_scene_t >= 0.1:
             self._scene(frame)

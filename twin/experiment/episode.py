@@ -1,0 +1,136 @@
+"""One sweep episode: a co-simulated twin run (or a kinematic-evaluator run) writing its bundle.
+
+The bundle is ``logs/<sweep>/<episode>/``: ``summary.json`` always (the
+twin's KPI object plus an ``episode`` block naming the grid point), and with
+``mcap = true`` the run's ``run.mcap`` and ``can.log`` (``run.rrd`` with
+``rerun = true``) -- the same files ``twin run`` writes, so ``twin review``
+and ``twin compare`` read them unchanged.
+
+An episode is *finished* when its ``summary.json`` parses, carries this
+episode's identity, was not interrupted or ended by an error, and, where the
+sweep asks for an MCAP log, the log is there. ``summary.json`` is written
+last and atomically (temporary file, then rename), so a crash or a kill
+leaves an unfinished episode, which a later run of the sweep repeats.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+from twin.experiment.sweep import Episode
+
+SUMMARY = "summary.json"
+
+
+def read_summary(out_dir: str | Path) -> dict[str, Any] | None:
+    try:
+        return json.loads((Path(out_dir) / SUMMARY).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def is_finished(ep: Episode) -> bool:
+    s = read_summary(ep.out_dir)
+    if not isinstance(s, dict) or s.get("episode") != ep.identity():
+        return False
+    if s.get("interrupted") or str(s.get("end_reason", "")).startswith("error"):
+        return False
+    return not (ep.mcap and not (Path(ep.out_dir) / "run.mcap").is_file())
+
+
+def _write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    tmp = out_dir / f"{SUMMARY}.tmp.{os.getpid()}"
+    tmp.write_text(json.dumps(summary, indent=2, default=_finite))
+    tmp.replace(out_dir / SUMMARY)
+
+
+def _finite(o: Any) -> Any:
+    if hasattr(o, "item"):  # numpy scalars
+        return o.item()
+    return str(o)
+
+
+def _clean(v: Any) -> Any:
+    """JSON has no infinity: an evaluator run without a close approach reports ``inf`` separation."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def run_episode(spec: dict[str, Any]) -> dict[str, Any]:
+    """Run one episode (a plain dict in and out, so any process pool or Ray worker can call it).
+
+    Returns ``{"id", "status": "done" | "error", "wall_s", "error"}``; the
+    KPIs are in the bundle's ``summary.json``.
+    """
+    ep = Episode.from_dict(spec)
+    t0 = time.perf_counter()
+    try:
+        summary = _run_twin(ep) if ep.engine == "twin" else _run_evaluator(ep)
+    except Exception as exc:  # noqa: BLE001 - one failed episode must not end the sweep; it is reported
+        return {"id": ep.id, "status": "error", "wall_s": time.perf_counter() - t0,
+                "error": f"{type(exc).__name__}: {exc}"}
+    summary["episode"] = ep.identity()
+    summary["engine"] = ep.engine
+    _write_summary(Path(ep.out_dir), summary)
+    status = "error" if summary.get("interrupted") or str(summary.get("end_reason", "")).startswith("error") \
+        else "done"
+    return {"id": ep.id, "status": status, "wall_s": time.perf_counter() - t0,
+            "error": None if status == "done" else summary.get("end_reason")}
+
+
+def _run_twin(ep: Episode) -> dict[str, Any]:
+    from twin.orchestrator import Twin, TwinConfig
+    from twin.scenario import load
+
+    sc = load(ep.scenario_ref)
+    planner_config: dict[str, Any] = {}
+    if "horizon" in ep.params:
+        planner_config["horizon"] = int(ep.params["horizon"])
+    cfg = TwinConfig(
+        planner=ep.planner, predictor=ep.params.get("predictor", sc.run.predictor), seed=ep.seed,
+        planner_config=planner_config, macro_step=sc.run.macro_step, mode=ep.params.get("mode"),
+        logging=ep.mcap, rerun=ep.mcap and ep.rerun, max_sim_time=ep.max_sim_time,
+        # The in-process emulator on a virtual bus of its own: episodes never hear each other.
+        bus="virtual", bus_channel=f"sweep-{ep.id}",
+    )
+    out = Path(ep.out_dir)
+    (out / SUMMARY).unlink(missing_ok=True)  # a stale summary must never mark a half-run episode finished
+    twin = Twin(sc, cfg, out_dir=out, run_id=ep.id)
+    summary = twin.run()
+    # The twin wrote its own summary.json; the sweep's, with the episode block, replaces it below.
+    return dict(summary)
+
+
+def _run_evaluator(ep: Episode) -> dict[str, Any]:
+    from planner.evaluator import run_planner
+    from twin.scenario import load, with_cell
+
+    sc = load(ep.scenario_ref)
+    if "mode" in ep.params:
+        sc = with_cell(sc, mode=ep.params["mode"])
+    config: dict[str, Any] = {"predictor": ep.params.get("predictor", sc.run.predictor)}
+    if "horizon" in ep.params:
+        config["horizon"] = int(ep.params["horizon"])
+    t0 = time.perf_counter()
+    res = run_planner(sc.product, ep.planner, seed=ep.seed, config=config, failures=ep.failures)
+    wall = time.perf_counter() - t0
+    s = {k: _clean(v) for k, v in res.to_json().items()}
+    s["scenario"] = sc.name
+    s["predictor"] = config["predictor"]
+    s["mode"] = sc.product.cell.mode
+    s["tasks_done"] = sum(1 for a in res.assignments if a.get("outcome") == "done")
+    s["tasks_failed"] = sum(1 for a in res.assignments if a.get("outcome") != "done")
+    s["planner_latency_ms"] = [r.get("latency_ms") for r in res.rounds if r.get("latency_ms") is not None]
+    s["rounds"] = [{k: v for k, v in r.items() if k != "latency_ms"} for r in res.rounds]
+    s["sim_time_s"] = res.makespan_s
+    s["wall_s"] = round(wall, 6)
+    s["interrupted"] = False
+    s["end_reason"] = "finished" if res.finished else "not finished"
+    return s
