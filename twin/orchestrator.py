@@ -52,6 +52,7 @@ from planner.domain import (
     WorkerState,
     available,
     may_do,
+    unreachable,
 )
 from planner.domain import TaskDone as PlannerTaskDone
 from planner.domain import TaskFailed as PlannerTaskFailed
@@ -115,11 +116,12 @@ class Twin:
         self.run_id = run_id or f"{scenario.name}-{config.planner}-s{config.seed}"
         self.out_dir = Path(out_dir) if out_dir else None
         self.rng = np.random.default_rng([config.seed, 0x7417])
-        self._build_components()
+        # Planner and predictor first: a bad plan file or predictor fails before anything is started.
         self.planner = make_planner(config.planner)
         pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
         self.planner.reset(self.product, pcfg)
         self.predictor = self._make_predictor()
+        self._build_components()
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
@@ -238,7 +240,7 @@ class Twin:
                 ahead = t - (time.perf_counter() - wall0)
                 if ahead > 0:
                     time.sleep(ahead)
-            if not self.remaining and not any(self.active.values()):
+            if not any(self.active.values()) and self._nothing_left():
                 self.makespan = t
                 return "finished"
             if n >= max_steps:
@@ -250,6 +252,17 @@ class Twin:
             if progress is not None and n >= next_progress:
                 progress(n * h, estimate)
                 next_progress = n + int(round(1.0 / h))
+
+    def _nothing_left(self) -> bool:
+        """No task left that may still be done: AND/OR alternatives ruled out (002 Eq. 16) or excluded
+        by a selective planner's plan, as in the kinematic evaluator."""
+        if not self.remaining:
+            return True
+        left = set(self.remaining) - unreachable(self.product, self.done)
+        fn = getattr(self.planner, "excluded_tasks", None)
+        if left and fn is not None:
+            left -= set(fn())
+        return not left
 
     def _free_workers(self) -> list[str]:
         free = [w for w in ("human", "robot") if self.active[w] is None]
@@ -495,7 +508,7 @@ class Twin:
         from twin.tool_actions import PartRemoval, ScrewdriverAction
 
         if task.kind == "screw":
-            action = ScrewdriverAction(self.driver, self.emulator, task)
+            action = ScrewdriverAction(self.driver, self.emulator, task, self.rng)
         else:
             action = PartRemoval(task, self.rng)
         status = self.executor.start(task, action)

@@ -216,7 +216,7 @@ def generate(n: int, seed: int, fmu: Path | str = DEFAULT_FMU, *, size: int = 64
             p = sc.tasks[sc.human_task]
             out = human.standby(p, sc.robot, standby_hint(p[:2], sc.unfinished_xy()))
             images[i] = render(sc.window(half_width, size), sc.tasks[:, :2], sc.done, sc.human_task,
-                               (float(sc.robot[0]), float(sc.robot[1])))
+                               tuple(float(v) for v in sc.robot))
             labels[i] = out["direction"]
             rules[i] = rule_sector(sc)
             intended[i] = out["intended"]

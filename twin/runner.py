@@ -13,15 +13,31 @@ from rich.table import Table
 REPO_LOGS = Path("logs")
 
 
+def parse_params(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs; VALUE is read as JSON where it parses (numbers, true, lists), else as text."""
+    from twin.cli import fail
+
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            fail(f"--param {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.strip()] = value
+    return out
+
+
 def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
-                   bus="virtual", channel=None, external_emulator=False, logging=True, rerun=True,
+                   params=None, bus="virtual", channel=None, external_emulator=False, logging=True, rerun=True,
                    max_sim_time=1800.0):
     from twin.cli import fail
     from twin.orchestrator import TwinConfig
     from twin.scenario import load
 
     sc = load(scenario)
-    planner_config: dict[str, Any] = {}
+    planner_config: dict[str, Any] = dict(params or {})
     planner_id = planner or sc.run.planner
     if plan is not None:
         if not Path(plan).is_file():
@@ -52,10 +68,14 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
     sc, cfg = resolve_config(scenario, **kw)
     run_id = f"{sc.name}-{cfg.planner}-s{cfg.seed}"
     out_dir = Path(out) if out else REPO_LOGS / run_id
+    from planner.plan_file import PlanError
+
     try:
-        twin = Twin(sc, cfg, out_dir=out_dir if cfg.logging or True else None, run_id=run_id)
+        twin = Twin(sc, cfg, out_dir=out_dir, run_id=run_id)
     except TwinError as exc:
         fail(f"{sc.path}: {exc}")
+    except PlanError as exc:
+        fail(str(exc))
     if quiet:
         summary = twin.run()
     else:

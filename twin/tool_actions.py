@@ -27,16 +27,26 @@ MIN_TURNS, MAX_TURNS = 0.5, 50.0
 
 
 class ScrewdriverAction:
-    def __init__(self, driver, emulator, task: Task, *, torque_limit: float = 5.0):
+    """Unscrew over CAN. A task with a ``chance_of_failure`` (003 Sec. 4.4) is, with that probability,
+    a screw seized beyond the tool's torque on this attempt -- the emulator then reports the torque
+    limit; otherwise its drawn breakaway torque decides, as for every screw."""
+
+    def __init__(self, driver, emulator, task: Task, rng: np.random.Generator | None = None, *,
+                 torque_limit: float = 5.0):
         self.driver = driver
         self.emulator = emulator
         self.torque_limit = torque_limit
         self.turns = float(np.clip(task.robot_time * SPEED_RPM / 60.0, MIN_TURNS, MAX_TURNS))
         self.handle = None
+        self.seized = False
+        if task.chance_of_failure is not None and rng is not None:
+            lo, hi = task.chance_of_failure
+            p = float(rng.uniform(lo, hi))
+            self.seized = bool(rng.random() < p)
 
     def start(self, task: Task, t: float) -> None:
         if self.emulator is not None:
-            self.emulator.engage(task.id, task.condition)
+            self.emulator.engage(task.id, task.condition, seized=self.seized)
         else:
             self.driver.send_engage(task.id, task.condition, t)
         self.handle = self.driver.begin_unscrew(task.id, self.torque_limit, self.turns, t, speed_rpm=SPEED_RPM)

@@ -45,7 +45,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import can
 import numpy as np
@@ -158,6 +158,7 @@ class ScrewdriverEmulator:
         self._screws: dict[tuple[int, Condition], ScrewModel] = {}
         self._attempts: dict[int, int] = {}
         self._engaged: tuple[int, Condition] | None = None
+        self._seized = False
         self._n = 0  # device ticks integrated so far
         self._last_status_k = -1
         self._last_hb_k = -1
@@ -176,9 +177,14 @@ class ScrewdriverEmulator:
         self._job: _Job | None = None
 
     # ----------------------------------------------------------------- world coupling
-    def engage(self, screw_id: str, condition: str | Condition) -> None:
-        """Tell the device which screw the bit now sits on (out of band: the physical world)."""
+    def engage(self, screw_id: str, condition: str | Condition, *, seized: bool = False) -> None:
+        """Tell the device which screw the bit now sits on (out of band: the physical world).
+
+        ``seized``: the world decided this attempt meets a screw stuck beyond the tool's torque
+        (a hidden chance of failure, 003 Sec. 4.4); its breakaway is then 1.3 x the tool maximum.
+        """
         self._engage_key(codec.screw_key(screw_id), codec.as_condition(condition))
+        self._seized = seized
 
     def _engage_key(self, key: int, condition: Condition) -> None:
         self._engaged = (key, condition)
@@ -288,6 +294,9 @@ class ScrewdriverEmulator:
     def _start(self, cmd: Command) -> None:
         ident = self._engaged or (0, self.default_condition)
         screw = self._screw(ident)
+        if self._seized:
+            screw = replace(screw, breakaway_nm=1.3 * codec.TORQUE_MAX_NM, running_nm=0.4 * codec.TORQUE_MAX_NM)
+            self._seized = False
         attempt = self._attempts.get(ident[0], 0)
         self._attempts[ident[0]] = attempt + 1
         rng = np.random.default_rng([self.seed, ident[0], attempt, 0x7E57])

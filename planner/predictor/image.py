@@ -6,6 +6,11 @@ blue, on white; 3 channels, ``size`` x ``size`` pixels (64 by default). The
 window is centred on the mean task position of the product, so it does not
 move during a run; +x points right and +y up. A robot outside the window is
 drawn on its border along the ray from the centre, so its direction survives.
+
+Extension: the robot's dot grows with the tool's height above the table
+(radius 2 px at the table to 8 px at 0.4 m and above). The human's comfort
+rule is about the 3-D hand-to-tool distance; a plain top view would make a
+tool hovering above the hand look as close as one beside it.
 """
 
 from __future__ import annotations
@@ -46,8 +51,13 @@ def product_window(product: Product, half_width: float = 0.32, size: int = 64) -
     return Window(float(c[0]), float(c[1]), half_width, size)
 
 
+def robot_radius_px(z: float) -> float:
+    """Radius of the robot's dot for a tool height ``z`` (metres above the table)."""
+    return 2.0 + 6.0 * min(max(z / 0.4, 0.0), 1.0)
+
+
 def render(window: Window, tasks_xy: np.ndarray, done: np.ndarray, human_task: int,
-           robot_xy: tuple[float, float]) -> np.ndarray:
+           robot: tuple[float, ...]) -> np.ndarray:
     """Render one scenario image (uint8, size x size x 3).
 
     Args:
@@ -55,18 +65,19 @@ def render(window: Window, tasks_xy: np.ndarray, done: np.ndarray, human_task: i
         tasks_xy: (M, 2) task positions, world frame.
         done: (M,) bool, finished tasks.
         human_task: Index of the task assigned to the human.
-        robot_xy: Robot tool position (world x, y).
+        robot: Robot tool position (world x, y, z); a 2-tuple means z = 0.
     """
     n = window.size
     img = np.full((n, n, 3), 255, dtype=np.uint8)
     k = 1 << _SHIFT
-    rx, ry = robot_xy[0] - window.cx, robot_xy[1] - window.cy
+    rx, ry = robot[0] - window.cx, robot[1] - window.cy
+    rz = float(robot[2]) if len(robot) > 2 else 0.0
     lim = 0.95 * window.half_width
     m = max(abs(rx), abs(ry))
     if m > lim:  # keep the robot's bearing, on the border
         rx, ry = rx * lim / m, ry * lim / m
     px, py = window.pixel(window.cx + rx, window.cy + ry)
-    cv2.circle(img, (round(px * k), round(py * k)), 3 * k, RED, -1, cv2.LINE_AA, _SHIFT)
+    cv2.circle(img, (round(px * k), round(py * k)), round(robot_radius_px(rz) * k), RED, -1, cv2.LINE_AA, _SHIFT)
     order = [i for i in range(len(tasks_xy)) if done[i] and i != human_task]
     order += [i for i in range(len(tasks_xy)) if not done[i] and i != human_task]
     for i in order:
@@ -85,4 +96,4 @@ def render_state(state: CellState, task_id: str, product: Product, window: Windo
     rem = set(state.remaining)
     done = np.array([t not in rem and t != task_id for t in product.ids], dtype=bool)
     r = robot_position(state, product)
-    return render(window, xy, done, product.index(task_id), (r[0], r[1]))
+    return render(window, xy, done, product.index(task_id), (r[0], r[1], r[2]))

@@ -24,9 +24,9 @@ RERUN = Path(sys.executable).parent / "rerun"
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _run(scenario: str, out: Path | None, seed: int = 0, **kw) -> dict:
+def _run(scenario: str, out: Path | None, seed: int = 0, planner: str = "greedy-v1", **kw) -> dict:
     sc = load(scenario)
-    return Twin(sc, TwinConfig(seed=seed, **kw), out_dir=out, run_id=f"{scenario}-test").run()
+    return Twin(sc, TwinConfig(planner=planner, seed=seed, **kw), out_dir=out, run_id=f"{scenario}-test").run()
 
 
 @pytest.fixture(scope="module")
@@ -136,3 +136,39 @@ def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
     r = subprocess.run([str(RERUN), "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True, env=env,
                        timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_failures_come_from_the_components_and_are_replanned(tmp_path) -> None:
+    """003 hidden truth in the twin: a failed removal returns to the pool, the planner re-plans, all gets done."""
+    s = _run("product_a", tmp_path, seed=2, planner="fdsp-v1", rerun=False)
+    failed = [a for a in s["assignments"] if a["outcome"] == "failed"]
+    assert failed, "seed 2 draws at least one failed removal"
+    assert s["finished"] and s["tasks_done"] == 9
+    evs = events(tmp_path / "run.mcap")
+    fails = [e for e in evs if e["kind"] == "task_failed"]
+    assert len(fails) == len(failed)
+    for f in fails:  # the failed task came back and was done later
+        assert any(e["kind"] == "task_finished" and e["task"] == f["task"] and e["t_s"] > f["t_s"] for e in evs)
+    screw_fail = [f for f in fails if load("product_a").product.task(f["task"]).kind == "screw"]
+    for f in screw_fail:  # a screw fails on the screwdriver's torque limit, over CAN
+        assert f["reason"] == "torque_limit", f
+
+
+def test_run_a_picked_plan(tmp_path) -> None:
+    """twin plan --pick writes a plan; twin run --plan executes it with fixed-plan-v1."""
+    plan_dir = tmp_path / "plan"
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "plan", "--scenario", "control_box", "--planner",
+                        "mohgwo-v1", "--pick", "0", "--out", str(plan_dir)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    plan = json.loads((plan_dir / "plan.json").read_text())
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "twin.cli", "run", "--scenario", "control_box", "--plan",
+                        str(plan_dir / "plan.json"), "--out", str(out), "--quiet", "--no-rerun"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["planner"] == "fixed-plan-v1" and s["finished"]
+    planned = [(step["task"], step["worker"]) for step in plan["sequence"]]
+    done = [(a["task"], a["worker"]) for a in s["assignments"] if a["outcome"] == "done"]
+    assert sorted(done) == sorted(planned)

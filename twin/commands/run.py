@@ -19,6 +19,9 @@ def register(app: typer.Typer) -> None:
         out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/)."),
         mode: Optional[str] = typer.Option(None, "--mode", help="parallel or sequential (default: the scenario's)."),
         horizon: Optional[int] = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
+        param: list[str] = typer.Option([], "--param", "-P",
+                                        help="Planner configuration KEY=VALUE (VALUE as JSON, else text); "
+                                             "repeatable, e.g. -P handover_after=2."),
         bus: str = typer.Option("virtual", "--bus", help="CAN bus: virtual, udp_multicast or socketcan."),
         channel: Optional[str] = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
         external_emulator: bool = typer.Option(False, "--external-emulator",
@@ -30,7 +33,7 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
         from twin.cli import fail
-        from twin.runner import run_twin
+        from twin.runner import parse_params, run_twin
 
         if plan is not None and planner not in (None, "fixed-plan-v1"):
             fail("--plan and --planner: give one of them (a plan runs with fixed-plan-v1)")
@@ -41,5 +44,5 @@ def register(app: typer.Typer) -> None:
         if horizon is not None and horizon < 1:
             fail(f"--horizon: must be >= 1, got {horizon}")
         run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
-                 mode=mode, horizon=horizon, bus=bus, channel=channel, external_emulator=external_emulator,
+                 mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)

@@ -94,6 +94,11 @@ def _condition(row, axes: Sequence[str]) -> str:
     return f"{row['scenario']}" + (f"\n{extra}" if extra else "")
 
 
+def plot_paths(sweep: Sweep, folder: Path) -> list[Path]:
+    """The PNGs ``plot_planners`` writes, in its order."""
+    return [folder / "plots" / f"{p}.png" for p in sweep.planners] + [folder / "plots" / "kpis.png"]
+
+
 def plot_planners(df, sweep: Sweep, folder: Path) -> list[Path]:
     """One PNG per planner: each KPI per condition (scenario x grid point), mean over seeds and every seed.
 
@@ -113,8 +118,13 @@ def plot_planners(df, sweep: Sweep, folder: Path) -> list[Path]:
     conditions = list(dict.fromkeys(_condition(r, axes_keys) for _, r in df.iterrows()))
     for planner in sweep.planners:
         sub = done[done["planner"] == planner]
-        fig, axs = plt.subplots(2, 3, figsize=(13, 7.5), constrained_layout=True)
-        for ax, (col, label) in zip(axs.flat, PLOTTED):
+        # Only the KPIs this engine measures (the evaluator has no protective stops, idle times...).
+        kpis = [(c, lab) for c, lab in PLOTTED if done[c].notna().any()] or list(PLOTTED[:3])
+        rows = math.ceil(len(kpis) / 3)
+        fig, axs = plt.subplots(rows, 3, figsize=(13, 3.9 * rows), constrained_layout=True, squeeze=False)
+        for ax in axs.flat[len(kpis):]:
+            ax.set_visible(False)
+        for ax, (col, label) in zip(axs.flat, kpis):
             for i, cond in enumerate(conditions):
                 vals = [v for (_, r), v in zip(sub.iterrows(), sub[col])
                         if _condition(r, axes_keys) == cond and isinstance(v, float) and math.isfinite(v)]
