@@ -123,6 +123,8 @@ def print_summary(s: dict[str, Any], out_dir: Path) -> None:
             console.print(f"  wrote {p}")
     if s["end_reason"] != "finished":
         console.print(f"[yellow]run ended: {s['end_reason']}[/yellow]")
+    if (out_dir / "run.mcap").exists():
+        console.print(f"review it: twin review {out_dir}    watch it: twin view {out_dir}")
 
 
 def load_summary(run_dir: Path) -> dict[str, Any]:

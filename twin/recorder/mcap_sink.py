@@ -90,6 +90,7 @@ class McapSink:
         self._last_scene_t = -1.0
         self._closed = False
         self._tf: FrameTransforms | None = None
+        self._scene_msg: SceneUpdate | None = None
         self.messages = 0
 
     # -- plumbing ------------------------------------------------------------------------
@@ -158,32 +159,47 @@ class McapSink:
 
     def _scene(self, frame: Frame) -> None:
         t = frame.t
-        stamp = _stamp(t)
-        up = SceneUpdate()
-        tasks = SceneEntity(timestamp=stamp, frame_id=WORLD, id="tasks")
-        for tid, state in frame.task_states.items():
-            p = self.task_positions[tid]
-            r, g, b, a = STATE_COLOURS.get(state, STATE_COLOURS["pending"])
+        up = self._scene_msg
+        if up is None:
+            # Built once; later updates only overwrite numbers and colours.
+            up = self._scene_msg = SceneUpdate()
+            tasks = SceneEntity(frame_id=WORLD, id="tasks")
             d = 2 * self.task_radius
-            tasks.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]),
-                                                           orientation=Quaternion(w=1.0)),
-                                                 size=Vector3(x=d, y=d, z=d), color=Color(r=r, g=g, b=b, a=a)))
-        hand = SceneEntity(timestamp=stamp, frame_id=WORLD, id="hand_safety_range")
-        d = 2 * frame.safety_range
-        hp = frame.hand
-        hand.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(x=hp[0], y=hp[1], z=hp[2]),
-                                                      orientation=Quaternion(w=1.0)),
-                                            size=Vector3(x=d, y=d, z=d), color=Color(r=1.0, g=0.8, b=0.1, a=0.25)))
-        robot = SceneEntity(timestamp=stamp, frame_id=WORLD, id="protective_distance")
-        d = 2 * frame.protective_distance
-        tp = frame.tcp
-        colour = Color(r=1.0, g=0.1, b=0.1, a=0.2) if frame.speed_override == 0 else Color(r=0.1, g=0.8, b=0.2, a=0.12)
-        robot.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(x=tp[0], y=tp[1], z=tp[2]),
-                                                       orientation=Quaternion(w=1.0)),
-                                             size=Vector3(x=d, y=d, z=d), color=colour))
-        up.entities.extend([tasks, hand, robot])
+            for tid in self.task_positions:
+                p = self.task_positions[tid]
+                tasks.spheres.append(SpherePrimitive(
+                    pose=Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), orientation=Quaternion(w=1.0)),
+                    size=Vector3(x=d, y=d, z=d), color=Color()))
+            hand = SceneEntity(frame_id=WORLD, id="hand_safety_range")
+            hand.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(), orientation=Quaternion(w=1.0)),
+                                                size=Vector3(), color=Color(r=1.0, g=0.8, b=0.1, a=0.25)))
+            robot = SceneEntity(frame_id=WORLD, id="protective_distance")
+            robot.spheres.append(SpherePrimitive(pose=Pose(position=Vector3(), orientation=Quaternion(w=1.0)),
+                                                 size=Vector3(), color=Color()))
+            up.entities.extend([tasks, hand, robot])
+        ns = _ns(t)
+        tasks, hand, robot = up.entities
+        for e in up.entities:
+            e.timestamp.seconds, e.timestamp.nanos = divmod(ns, 1_000_000_000)
+        if frame.task_states != self._last_states:
+            for sphere, tid in zip(tasks.spheres, self.task_positions):
+                c = sphere.color
+                c.r, c.g, c.b, c.a = STATE_COLOURS.get(frame.task_states.get(tid, "pending"),
+                                                       STATE_COLOURS["pending"])
+            self._last_states = dict(frame.task_states)
+        for entity, centre, radius in ((hand, frame.hand, frame.safety_range),
+                                       (robot, frame.tcp, frame.protective_distance)):
+            sphere = entity.spheres[0]
+            pos = sphere.pose.position
+            pos.x, pos.y, pos.z = centre[0], centre[1], centre[2]
+            size = sphere.size
+            size.x = size.y = size.z = 2 * radius
+        c = robot.spheres[0].color
+        if frame.speed_override == 0:
+            c.r, c.g, c.b, c.a = 1.0, 0.1, 0.1, 0.2
+        else:
+            c.r, c.g, c.b, c.a = 0.1, 0.8, 0.2, 0.12
         self._write("/scene", t, up.SerializeToString())
-        self._last_states = dict(frame.task_states)
         self._last_scene_t = t
 
     def close(self) -> None:
