@@ -21,6 +21,8 @@ def _safe_from(task: Task, others: list[tuple[Vec3, float]]) -> bool:
 class GreedyPlanner(PlannerBase):
     """Nearest allowed task for each free worker.
 
+    A task a worker failed goes to the other worker next time, where it may do it.
+
     "Nearest" is by the time to finish it (travel at the worker's speed plus
     its working time), so a slow cobot does not take a far screw the human
     would finish first. In parallel mode a worker never picks a task within
@@ -30,6 +32,16 @@ class GreedyPlanner(PlannerBase):
     """
 
     id = "greedy-v1"
+
+    def _allowed(self, worker: str, task: Task, state: CellState) -> bool:
+        """``may_do``, and not a task this worker already failed when the other worker may do it instead
+        (a failure the planner observed: e.g. a rusted screw the cobot could not loosen goes to the human)."""
+        cell = self.product.cell
+        if not may_do(worker, task, cell):
+            return False
+        other = "robot" if worker == "human" else "human"
+        failed_here = any(f.task == task.id and f.worker == worker for f in state.failures)
+        return not (failed_here and may_do(other, task, cell))
 
     def _eta(self, worker: str, task: Task, state: CellState) -> float:
         cell = self.product.cell
@@ -46,7 +58,7 @@ class GreedyPlanner(PlannerBase):
             best = None
             for w in free:
                 for t in pool:
-                    if may_do(w, t, cell):
+                    if self._allowed(w, t, state):
                         key = (self._eta(w, t, state), w, t.id)
                         if best is None or key < best:
                             best = key
@@ -64,7 +76,7 @@ class GreedyPlanner(PlannerBase):
         for w in free:
             options = sorted(
                 ((self._eta(w, t, state), t.id, t) for t in pool
-                 if t.id not in taken and may_do(w, t, cell) and _safe_from(t, guards)),
+                 if t.id not in taken and self._allowed(w, t, state) and _safe_from(t, guards)),
             )
             if not options:
                 continue
@@ -98,7 +110,7 @@ class RandomPlanner(PlannerBase):
         out: list[Assignment] = []
         taken: set[str] = set()
         guards: list[tuple[Vec3, float]] = []
-        for w, ws in state.workers.items():
+        for ws in state.workers.values():
             if ws.busy and ws.task is not None:
                 guards.append((product.task(ws.task).position, cell.sr1))
         for w in free:

@@ -8,8 +8,9 @@ world frame with the robot base at the origin and z up.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal, Mapping
+from typing import Literal
 
 Vec3 = tuple[float, float, float]
 Worker = Literal["human", "robot"]

@@ -8,8 +8,9 @@ failure names it.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Mapping
 from importlib.metadata import entry_points
-from typing import Any, Mapping
+from typing import Any
 
 from planner.base import Planner
 

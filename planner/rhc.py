@@ -109,7 +109,7 @@ class RHCPlanner(PlannerBase):
         # 002 Eq. (9) OR precedence and Eq. (16) alternatives (symmetric), where a product has them.
         self._pred_any = [bits(t.after_any) for t in tasks]
         self._excl = [bits(t.exclusive_with) for t in tasks]
-        for i, t in enumerate(tasks):
+        for i in range(n):
             for j in range(n):
                 if self._excl[j] >> i & 1:
                     self._excl[i] |= 1 << j

@@ -15,8 +15,9 @@ import platform
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -118,6 +119,10 @@ def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, sce
         say("decision latency per planner")
         planners = [p for p in available_planners() if p not in ("fixed-plan-v1",)]
         res["planner_latency"] = _planner_latency(planners)
+        say("rhc-v1 horizons and the CNN predictor")
+        from benchmarks.bench_rhc import bench_rhc
+
+        res["rhc"] = bench_rhc(episodes=10, scenes=500)
         say("kinematic evaluator")
         from benchmarks.bench_evaluator import time_episode
 

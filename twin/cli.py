@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 from rich.console import Console
@@ -90,15 +89,15 @@ def plan_cmd(
     scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
     planner: str = typer.Option("greedy-v1", "--planner", "-p", help="Planner id (see `twin planners`)."),
     seed: int = typer.Option(0, "--seed", help="Random seed."),
-    predictor: Optional[str] = typer.Option(None, "--predictor", help="Human predictor id: none, rule-v1, cnn-v1."),
-    horizon: Optional[int] = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
+    predictor: str | None = typer.Option(None, "--predictor", help="Human predictor id: none, rule-v1, cnn-v1."),
+    horizon: int | None = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
     failures: bool = typer.Option(False, "--failures/--no-failures",
                                   help="Draw robot failures from the scenario's chance_of_failure."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    pick: Optional[int] = typer.Option(None, "--pick", help="Front-producing planners: follow plan K of the front."),
-    prefer: Optional[str] = typer.Option(None, "--prefer",
+    pick: int | None = typer.Option(None, "--pick", help="Front-producing planners: follow plan K of the front."),
+    prefer: str | None = typer.Option(None, "--prefer",
                                          help="Front-producing planners: pick by weights, e.g. profit=1,cost=1,time=1."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),
+    out: Path | None = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),
 ) -> None:
     """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
     from planner.evaluator import run_planner
@@ -167,7 +166,7 @@ _register_command_modules()
 def main(argv: list[str] | None = None) -> int:
     """Entry point: run the app, turning known input errors into exit status 2."""
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=argv, standalone_mode=False)
     except ScenarioError as exc:
         for line in exc.problems:
             print(line, file=sys.stderr)
@@ -188,7 +187,8 @@ def main(argv: list[str] | None = None) -> int:
             exc.show()
             return int(exc.exit_code) or 2
         raise
-    return 0
+    # Without standalone mode the CLI library returns Ctrl-C and Exit(n) as a value rather than exiting.
+    return rc if isinstance(rc, int) else 0
 
 
 if __name__ == "__main__":

@@ -37,9 +37,10 @@ import json
 import math
 import signal
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -103,8 +104,6 @@ class Twin:
 
     def __init__(self, scenario: Scenario, config: TwinConfig, out_dir: Path | None = None,
                  run_id: str | None = None):
-        from dataclasses import replace
-
         from twin.scenario import with_cell
 
         if config.mode:
@@ -125,7 +124,6 @@ class Twin:
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
-        _ = replace
 
     # -- wiring -------------------------------------------------------------------------
     def _build_components(self) -> None:
@@ -155,8 +153,8 @@ class Twin:
         self._build_screwdriver()
 
     def _build_screwdriver(self) -> None:
-        from drivers.screwdriver.driver import ScrewdriverDriver
         from drivers.screwdriver.bus import open_bus
+        from drivers.screwdriver.driver import ScrewdriverDriver
 
         self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
         self.emulator = None
@@ -234,7 +232,7 @@ class Twin:
         realtime = self.cfg.external_emulator if self.cfg.realtime is None else self.cfg.realtime
         wall0 = time.perf_counter()
         while True:
-            t = n * h
+            t = _clock(n, h)
             if realtime:
                 # Another process answers on the wall clock: never run ahead of it.
                 ahead = t - (time.perf_counter() - wall0)
@@ -365,19 +363,16 @@ class Twin:
 
     def _hint(self, task: Task) -> tuple[float, float]:
         """000 Sec. III-A Case II: unit vector from the task toward the mean of the unfinished tasks."""
-        others = [self.product.task(tid).position for tid in self.remaining if tid != task.id]
-        if not others:
-            return (0.0, 0.0)
-        mx = sum(p[0] for p in others) / len(others) - task.position[0]
-        my = sum(p[1] for p in others) / len(others) - task.position[1]
-        norm = math.hypot(mx, my)
-        return (mx / norm, my / norm) if norm > 1e-9 else (0.0, 0.0)
+        from twin.predictor_data import standby_hint  # the same formula that labels the CNN's training data
+
+        others = [self.product.task(tid).position[:2] for tid in self.remaining if tid != task.id]
+        return standby_hint(np.asarray(task.position[:2]), np.asarray(others).reshape(-1, 2))
 
     # -- one macro step -----------------------------------------------------------------
     def _step(self, n: int) -> None:
         h = self.h
-        t = n * h
-        t1 = (n + 1) * h
+        t = _clock(n, h)
+        t1 = _clock(n + 1, h)
         tcp0 = self.cell.tcp_position()
         # 2. human, seeing the tool where it is at t (one step old at t + h).
         self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
@@ -459,7 +454,7 @@ class Twin:
         aside = (p[0] + clear * 1.05 * dx / norm, p[1] + clear * 1.05 * dy / norm, max(self.hand[2], p[2]))
         self.human.set_inputs(target_x=aside[0], target_y=aside[1], target_z=aside[2], command=3)
         self._aside_for = a.task.id
-        self._emit(self.metrics.steps * self.h, ev.Message(
+        self._emit(_clock(self.metrics.steps, self.h), ev.Message(
             f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot"))
 
     def _end_task(self, worker: str, t: float, outcome: str, detail: dict[str, Any]) -> None:
@@ -477,10 +472,8 @@ class Twin:
         if outcome == "done":
             self.done.add(tid)
             self.task_state[tid] = "done"
-            if worker == "robot":
-                self.cell.remove_task(tid)
-            else:
-                self.cell.remove_task(tid)
+            self.cell.remove_task(tid)  # the screw or part visibly leaves the fixture
+            if worker == "human":
                 self.last_human_task = tid
             self._emit(t, ev.TaskFinished(tid, worker, a.start_s, detail))
             self.planner.observe(PlannerTaskDone(tid, worker, t))  # type: ignore[arg-type]
@@ -526,7 +519,7 @@ class Twin:
             self.cell.step(sub)
             sub = 0
         for k in range(sub):
-            tk = (n * sub + k + 1) * self.cell.timestep
+            tk = _clock(n * sub + k + 1, self.cell.timestep)
             status = self.executor.step(tk, override)
             self.cell.step(1)
             if was_busy and not status.busy and result is None:
@@ -602,7 +595,7 @@ class Twin:
         if getattr(self, "_summary", None) is not None:
             return self._summary
         wall = time.perf_counter() - wall0
-        makespan = getattr(self, "makespan", 0.0) or self.metrics.steps * self.h
+        makespan = getattr(self, "makespan", 0.0) or _clock(self.metrics.steps, self.h)
         summary = self.metrics.summary(
             makespan=makespan, protective_stops=self.monitor.stops,
             time_in_stop_s=self.monitor.time_in_stop_steps * self.h, wall_s=wall, interrupted=interrupted,
@@ -612,7 +605,7 @@ class Twin:
         )
         try:
             if self.recorder is not None:
-                t_end = self.metrics.steps * self.h
+                t_end = _clock(self.metrics.steps, self.h)
                 self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
                 # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
                 # deterministic; what depends on the wall clock goes into a metadata record of its own.
@@ -634,6 +627,12 @@ class Twin:
                 tmp.replace(self.out_dir / "summary.json")
         self._summary = summary
         return summary
+
+
+def _clock(n: int, h: float) -> float:
+    """Simulated time of step ``n``: from the integer counter, rounded to the nanosecond so that logged
+    times read as the grid they are (0.29 s, not 0.29000000000000004 s)."""
+    return round(n * h, 9)
 
 
 def _raise_interrupt(signum, frame) -> None:  # noqa: ARG001

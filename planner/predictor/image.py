@@ -7,10 +7,9 @@ window is centred on the mean task position of the product, so it does not
 move during a run; +x points right and +y up. A robot outside the window is
 drawn on its border along the ray from the centre, so its direction survives.
 
-Extension: the robot's dot grows with the tool's height above the table
-(radius 2 px at the table to 8 px at 0.4 m and above). The human's comfort
-rule is about the 3-D hand-to-tool distance; a plain top view would make a
-tool hovering above the hand look as close as one beside it.
+A top view cannot show the tool's height, while the human's comfort rule is
+about the 3-D hand-to-tool distance: a tool hovering above the hand looks as
+close as one beside it. That ambiguity is part of what the CNN cannot learn.
 """
 
 from __future__ import annotations
@@ -51,11 +50,6 @@ def product_window(product: Product, half_width: float = 0.32, size: int = 64) -
     return Window(float(c[0]), float(c[1]), half_width, size)
 
 
-def robot_radius_px(z: float) -> float:
-    """Radius of the robot's dot for a tool height ``z`` (metres above the table)."""
-    return 2.0 + 6.0 * min(max(z / 0.4, 0.0), 1.0)
-
-
 def render(window: Window, tasks_xy: np.ndarray, done: np.ndarray, human_task: int,
            robot: tuple[float, ...]) -> np.ndarray:
     """Render one scenario image (uint8, size x size x 3).
@@ -65,19 +59,18 @@ def render(window: Window, tasks_xy: np.ndarray, done: np.ndarray, human_task: i
         tasks_xy: (M, 2) task positions, world frame.
         done: (M,) bool, finished tasks.
         human_task: Index of the task assigned to the human.
-        robot: Robot tool position (world x, y, z); a 2-tuple means z = 0.
+        robot: Robot tool position (world x, y[, z]); only x and y are drawn.
     """
     n = window.size
     img = np.full((n, n, 3), 255, dtype=np.uint8)
     k = 1 << _SHIFT
     rx, ry = robot[0] - window.cx, robot[1] - window.cy
-    rz = float(robot[2]) if len(robot) > 2 else 0.0
     lim = 0.95 * window.half_width
     m = max(abs(rx), abs(ry))
     if m > lim:  # keep the robot's bearing, on the border
         rx, ry = rx * lim / m, ry * lim / m
     px, py = window.pixel(window.cx + rx, window.cy + ry)
-    cv2.circle(img, (round(px * k), round(py * k)), round(robot_radius_px(rz) * k), RED, -1, cv2.LINE_AA, _SHIFT)
+    cv2.circle(img, (round(px * k), round(py * k)), 3 * k, RED, -1, cv2.LINE_AA, _SHIFT)
     order = [i for i in range(len(tasks_xy)) if done[i] and i != human_task]
     order += [i for i in range(len(tasks_xy)) if not done[i] and i != human_task]
     for i in order:

@@ -134,14 +134,3 @@ def test_images_follow_000_fig_6() -> None:
     rx, ry = win.pixel(0.0, -0.2)
     assert tuple(int(v) for v in img[int(ry), int(rx)]) == RED
 
-
-def test_robot_dot_grows_with_tool_height() -> None:
-    win = Window(0.0, 0.0)
-    xy = np.array([[0.2, 0.2]])
-
-    def red_area(z: float) -> int:
-        img = render(win, xy, np.array([False]), 0, (0.0, 0.0, z))
-        return int(((img[:, :, 2] > 200) & (img[:, :, 0] < 100)).sum())
-
-    areas = [red_area(z) for z in (0.0, 0.1, 0.2, 0.4, 0.8)]
-    assert areas[0] < areas[1] < areas[2] < areas[3] == areas[4]

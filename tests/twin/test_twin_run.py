@@ -172,3 +172,42 @@ def test_run_a_picked_plan(tmp_path) -> None:
     planned = [(step["task"], step["worker"]) for step in plan["sequence"]]
     done = [(a["task"], a["worker"]) for a in s["assignments"] if a["outcome"] == "done"]
     assert sorted(done) == sorted(planned)
+
+
+RUSTY = """
+[product]
+name = "rusty"
+[cell]
+mode = "parallel"
+cobot_may_remove_rusted = true     # let the cobot try: the screwdriver decides
+human_start = [0.62, 0.08, 0.10]
+[[task]]
+id = "a"
+name = "rusted screw"
+kind = "screw"
+position = [0.0, 0.0, 0.02]
+condition = "rusted"
+human_time = 8.0
+robot_time = 2.0
+[[task]]
+id = "b"
+name = "normal screw"
+kind = "screw"
+position = [-0.1, -0.15, 0.02]
+human_time = 6.0
+robot_time = 2.0
+"""
+
+
+def test_rusted_screw_fails_on_torque_then_goes_to_the_human(tmp_path) -> None:
+    """001 Sec. 3.1.1 in the twin: the cobot's screwdriver stops at its torque limit; the planner re-plans."""
+    path = tmp_path / "rusty.toml"
+    path.write_text(RUSTY)
+    out = tmp_path / "run"
+    s = Twin(load(path), TwinConfig(seed=0, rerun=False), out_dir=out).run()
+    attempts = [(a["task"], a["worker"], a["outcome"], a.get("reason")) for a in s["assignments"]]
+    assert ("a", "robot", "failed", "torque_limit") in attempts
+    assert ("a", "human", "done", None) in attempts and s["finished"]
+    can = [json.loads(d) for _, _, d in messages(out / "run.mcap", ["/can"])]
+    faults = [f for f in can if f["name"] == "SD_Status" and f["signals"].get("Fault") not in (None, 0, "none")]
+    assert faults, "the torque-limit fault travelled over CAN"

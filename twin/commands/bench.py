@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -13,7 +12,7 @@ def register(app: typer.Typer) -> None:
     def bench_cmd(
         all_figures: bool = typer.Option(False, "--all", help="Every room's figures, not only the twin's."),
         as_json: bool = typer.Option(False, "--json", help="Print the JSON instead of the table."),
-        out: Optional[Path] = typer.Option(Path("logs/bench/bench.json"), "--out", help="Where to write the JSON."),
+        out: Path | None = typer.Option(Path("logs/bench/bench.json"), "--out", help="Where to write the JSON."),
         scenario: str = typer.Option("hdd", "--scenario", help="Scenario for the real-time factor."),
     ) -> None:
         """Real-time factor with/without logging vs bare mj_step, FMU round trip (--all: every figure)."""

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -14,9 +14,9 @@ def register(app: typer.Typer) -> None:
     def experiment_cmd(
         sweep_file: Path = typer.Argument(..., help="Sweep TOML file (see sweeps/)."),
         backend: str = typer.Option("local", "--backend", help="local (process pool) or ray."),
-        workers: Optional[int] = typer.Option(None, "--workers", "-j", help="Parallel episodes (default: one per "
+        workers: int | None = typer.Option(None, "--workers", "-j", help="Parallel episodes (default: one per "
                                               "core; with --backend ray and no --address: CPUs of the local Ray)."),
-        address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join, HOST:PORT or auto "
+        address: str | None = typer.Option(None, "--address", help="Ray cluster to join, HOST:PORT or auto "
                                               "(default: start a local Ray)."),
         logs: Path = typer.Option(Path("logs"), "--logs", help="Root folder; the sweep writes LOGS/<name>/."),
         no_plots: bool = typer.Option(False, "--no-plots", help="Skip the KPI plots."),
@@ -39,6 +39,10 @@ def register(app: typer.Typer) -> None:
                                progress=not quiet and not as_json, plots=not no_plots)
         except BackendError as exc:
             fail(str(exc))
+        except KeyboardInterrupt:
+            # Ctrl-C or SIGTERM: finished episodes stay finished; the same command resumes the sweep.
+            print(f"interrupted; run `twin experiment {sweep_file}` again to resume", file=sys.stderr)
+            sys.exit(130)  # SystemExit: the CLI framework would turn an Exit code into status 0 here
         if as_json:
             print(json.dumps({"sweep": sweep.name, "folder": str(report.folder), "episodes": len(report.episodes),
                               "ran": report.ran, "skipped": report.skipped, "errors": report.errors,
@@ -47,7 +51,7 @@ def register(app: typer.Typer) -> None:
         else:
             _print_report(report)
         if report.errors:
-            raise typer.Exit(1)
+            sys.exit(1)
 
 
 def _print_report(report) -> None:
@@ -64,7 +68,7 @@ def _print_report(report) -> None:
     for (planner, scenario), g in df.groupby(["planner", "scenario"], sort=False):
         done = g[g["finished"]]
 
-        def mean(col: str, digits: int) -> str:
+        def mean(col: str, digits: int, done=done) -> str:
             v = done[col].dropna()
             return f"{v.mean():.{digits}f}" if len(v) else "-"
 

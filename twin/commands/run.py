@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
 
 import typer
 
@@ -12,18 +11,18 @@ def register(app: typer.Typer) -> None:
     @app.command("run")
     def run_cmd(
         scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
-        planner: Optional[str] = typer.Option(None, "--planner", "-p", help="Planner id (default: the scenario's)."),
-        plan: Optional[Path] = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
-        predictor: Optional[str] = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
-        seed: Optional[int] = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
-        out: Optional[Path] = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/)."),
-        mode: Optional[str] = typer.Option(None, "--mode", help="parallel or sequential (default: the scenario's)."),
-        horizon: Optional[int] = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
+        planner: str | None = typer.Option(None, "--planner", "-p", help="Planner id (default: the scenario's)."),
+        plan: Path | None = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
+        predictor: str | None = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
+        seed: int | None = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
+        out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/)."),
+        mode: str | None = typer.Option(None, "--mode", help="parallel or sequential (default: the scenario's)."),
+        horizon: int | None = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
         param: list[str] = typer.Option([], "--param", "-P",
                                         help="Planner configuration KEY=VALUE (VALUE as JSON, else text); "
                                              "repeatable, e.g. -P handover_after=2."),
         bus: str = typer.Option("virtual", "--bus", help="CAN bus: virtual, udp_multicast or socketcan."),
-        channel: Optional[str] = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
+        channel: str | None = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
         external_emulator: bool = typer.Option(False, "--external-emulator",
                                                help="Use a screwdriver emulator running as its own process."),
         no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),

@@ -43,6 +43,14 @@ def run_local(specs: Sequence[dict[str, Any]], workers: int) -> Iterator[dict[st
         futures = [pool.submit(run_episode, dict(s)) for s in specs]
         for fut in as_completed(futures):
             yield fut.result()
+    except BaseException:
+        # Interrupted (Ctrl-C, SIGTERM from `docker stop`): stop the running episodes too. A twin run turns
+        # SIGTERM into an interrupted summary, which a later run of the sweep repeats. (No public API for
+        # this before Python 3.14's terminate_workers.)
+        procs = getattr(pool, "_processes", None) or {}
+        for proc in list(procs.values()):
+            proc.terminate()
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -72,6 +80,7 @@ def run_ray(specs: Sequence[dict[str, Any]], workers: int | None, address: str |
             kwargs["address"] = address
         else:
             kwargs["num_cpus"] = workers or default_workers()
+            kwargs["_node_ip_address"] = "127.0.0.1"  # a local instance stays on loopback
             kwargs["object_store_memory"] = 200 * 1024 * 1024  # specs and results are a few kB each
         try:
             ray.init(**kwargs)

@@ -19,21 +19,57 @@ TINY = Path(__file__).resolve().parents[2] / "sweeps" / "scenarios" / "screws3.t
 
 
 def bench_sweep(planners: tuple[str, ...] = ("greedy-v1", "random-v1", "rhc-v1"), seeds: int = 4,
-                engine: str = "twin") -> dict[str, Any]:
-    """Run the same sweep with 1 and 2 workers; episodes per minute for each and their ratio."""
-    out: dict[str, Any] = {"engine": engine, "scenario": "screws3", "planners": list(planners), "seeds": seeds}
+                engine: str = "twin", abba: bool = True) -> dict[str, Any]:
+    """Run the same sweep with 1 and 2 workers; episodes per minute for each and their ratio.
+
+    With ``abba`` the runs go 1, 2, 2, 1 workers and each figure is the mean
+    of its two runs, so a load that drifts linearly during the benchmark (a
+    shared machine) weighs on both figures alike.
+    """
+    out: dict[str, Any] = {"engine": engine, "scenario": "screws3", "planners": list(planners), "seeds": seeds,
+                           "order": [1, 2, 2, 1] if abba else [1, 2]}
+    walls: dict[int, list[float]] = {1: [], 2: []}
     with tempfile.TemporaryDirectory() as tmp:
         sweep_file = Path(tmp) / "bench.toml"
         sweep_file.write_text("")
         data = {"name": "bench", "engine": engine, "planners": list(planners), "scenarios": [str(TINY)],
                 "seeds": list(range(seeds))}
         sweep = from_dict(data, str(sweep_file), sweep_file)
-        for workers in (1, 2):
-            rep = run_sweep(sweep, logs=Path(tmp) / f"w{workers}", workers=workers, progress=False, plots=False)
+        for i, workers in enumerate(out["order"]):
+            rep = run_sweep(sweep, logs=Path(tmp) / f"run{i}", workers=workers, progress=False, plots=False)
             if rep.errors:
                 raise RuntimeError(f"bench sweep: {len(rep.errors)} episodes failed: {next(iter(rep.errors.values()))}")
             out[f"episodes_{workers}"] = len(rep.ran)
-            out[f"wall_s_{workers}"] = rep.wall_s
-            out[f"episodes_per_min_{workers}"] = rep.episodes_per_min
+            walls[workers].append(rep.wall_s)
+    for workers, w in walls.items():
+        out[f"wall_s_{workers}"] = sum(w) / len(w)
+        out[f"episodes_per_min_{workers}"] = 60.0 * out[f"episodes_{workers}"] / out[f"wall_s_{workers}"]
     out["speedup_2_over_1"] = out["episodes_per_min_2"] / out["episodes_per_min_1"]
+    # What two processes can gain on this machine right now (shared cores, CPU quotas): the same pool on a
+    # pure CPU loop. The sweep's scaling efficiency is its speedup over this one.
+    out["control_speedup_2_over_1"] = _control_speedup()
+    out["scaling_efficiency"] = out["speedup_2_over_1"] / out["control_speedup_2_over_1"]
     return out
+
+
+def _burn(n: int) -> float:
+    x = 0
+    for i in range(n):
+        x += i * i
+    return float(x)
+
+
+def _control_speedup(n: int = 4_000_000, jobs: int = 4) -> float:
+    import multiprocessing as mp
+    import time
+
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [1] * 2)  # workers started before timing
+        t0 = time.perf_counter()
+        for _ in range(jobs):
+            _burn(n)
+        serial = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        pool.map(_burn, [n] * jobs)
+        parallel = time.perf_counter() - t0
+    return serial / parallel

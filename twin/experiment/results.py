@@ -124,15 +124,16 @@ def plot_planners(df, sweep: Sweep, folder: Path) -> list[Path]:
         fig, axs = plt.subplots(rows, 3, figsize=(13, 3.9 * rows), constrained_layout=True, squeeze=False)
         for ax in axs.flat[len(kpis):]:
             ax.set_visible(False)
-        for ax, (col, label) in zip(axs.flat, kpis):
+        for ax, (col, label) in zip(axs.flat, kpis, strict=False):
             for i, cond in enumerate(conditions):
-                vals = [v for (_, r), v in zip(sub.iterrows(), sub[col])
+                vals = [v for (_, r), v in zip(sub.iterrows(), sub[col], strict=True)
                         if _condition(r, axes_keys) == cond and isinstance(v, float) and math.isfinite(v)]
                 if not vals:
                     continue
                 ax.bar(i, sum(vals) / len(vals), color="#4c72b0", alpha=0.6, width=0.6)
                 ax.scatter([i] * len(vals), vals, color="#222222", s=12, zorder=3)
             ax.set_xticks(range(len(conditions)), conditions, fontsize=7, rotation=30, ha="right")
+            ax.set_xlim(-0.5 - 0.5 / len(conditions) ** 0.5, len(conditions) - 0.5 + 0.5 / len(conditions) ** 0.5)
             ax.set_title(label, fontsize=9)
             ax.grid(axis="y", alpha=0.3)
         n = len(sub)
@@ -151,7 +152,7 @@ def _plot_overview(done, sweep: Sweep, out_dir: Path, plt) -> Path:
     planners = list(sweep.planners)
     width = 0.8 / max(1, len(planners))
     fig, axs = plt.subplots(1, 3, figsize=(14, 4.5), constrained_layout=True)
-    for ax, (col, label) in zip(axs, PLOTTED[:3]):
+    for ax, (col, label) in zip(axs, PLOTTED[:3], strict=True):
         for j, planner in enumerate(planners):
             means = []
             for sc in scenarios:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,8 +59,9 @@ def run_sweep(sweep: Sweep | str | Path, *, logs: str | Path = "logs", backend: 
         backends.import_ray()  # fail before any work when it is missing
     folder = sweep.folder(Path(logs))
     folder.mkdir(parents=True, exist_ok=True)
-    if sweep.path.is_file():
-        shutil.copyfile(sweep.path, folder / "sweep.toml")
+    record = folder / "sweep.toml"  # what produced this folder, beside its results
+    if sweep.path.is_file() and sweep.path.resolve() != record.resolve():
+        shutil.copyfile(sweep.path, record)
     episodes = sweep.episodes(Path(logs))
     report = SweepReport(sweep=sweep, folder=folder, episodes=episodes)
     todo = []
@@ -73,7 +76,8 @@ def run_sweep(sweep: Sweep | str | Path, *, logs: str | Path = "logs", backend: 
     if specs:
         stream = backends.run_local(specs, n_workers) if backend == "local" else \
             backends.run_ray(specs, workers, address)
-        _consume(stream, report, len(episodes), progress, f"{sweep.name} ({backend}, {sweep.engine})")
+        with _sigterm_interrupts():
+            _consume(stream, report, len(episodes), progress, f"{sweep.name} ({backend}, {sweep.engine})")
     report.wall_s = time.perf_counter() - t0
     df = results.table(sweep, episodes)
     report.table = df
@@ -88,10 +92,33 @@ def run_sweep(sweep: Sweep | str | Path, *, logs: str | Path = "logs", backend: 
     return report
 
 
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM (``docker stop``) ends a sweep the way Ctrl-C does: workers stopped, finished episodes kept."""
+    def handler(signum, frame):  # noqa: ARG001
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _consume(stream, report: SweepReport, total: int, progress: bool, label: str) -> None:
     from rich.console import Console
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn,
-                               TimeRemainingColumn)
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     def record(res: dict[str, Any]) -> None:
         if res["status"] == "done":

@@ -113,7 +113,7 @@ class Sweep:
         out = []
         for planner, (scenario, ref), seed, *values in itertools.product(
                 self.planners, self.scenarios, self.seeds, *(self.grid[k] for k in axes)):
-            params = dict(zip(axes, values))
+            params = dict(zip(axes, values, strict=True))
             eid = episode_id(scenario, planner, seed, params)
             out.append(Episode(id=eid, engine=self.engine, scenario=scenario, scenario_ref=ref, planner=planner,
                                seed=seed, params=params, mcap=self.mcap, rerun=self.rerun,

@@ -149,7 +149,7 @@ class McapSink:
             tr, rot = tf.translation, tf.rotation
             tr.x, tr.y, tr.z = p[0], p[1], p[2]
             rot.w, rot.x, rot.y, rot.z = q[0], q[1], q[2], q[3]
-        for tf, p in zip(tfs[-2:], (frame.tcp, frame.hand)):
+        for tf, p in zip(tfs[-2:], (frame.tcp, frame.hand), strict=True):
             tf.timestamp.seconds, tf.timestamp.nanos = divmod(ns, 1_000_000_000)
             tr = tf.translation
             tr.x, tr.y, tr.z = p[0], p[1], p[2]
@@ -182,7 +182,7 @@ class McapSink:
         for e in up.entities:
             e.timestamp.seconds, e.timestamp.nanos = divmod(ns, 1_000_000_000)
         if frame.task_states != self._last_states:
-            for sphere, tid in zip(tasks.spheres, self.task_positions):
+            for sphere, tid in zip(tasks.spheres, self.task_positions, strict=True):
                 c = sphere.color
                 c.r, c.g, c.b, c.a = STATE_COLOURS.get(frame.task_states.get(tid, "pending"),
                                                        STATE_COLOURS["pending"])
