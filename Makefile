@@ -25,7 +25,13 @@ fmu: $(FMU)
 run: setup
 	$(BIN)/twin run --scenario hdd --planner greedy-v1
 
-test: setup
+# The suite also covers the optional Ray backend of `twin experiment`: install that extra too.
+TEST_STAMP := $(VENV)/.installed-test
+$(TEST_STAMP): $(STAMP)
+	$(BIN)/pip install -q -c constraints.txt -e '.[dev,ray]'
+	touch $(TEST_STAMP)
+
+test: setup $(TEST_STAMP)
 	$(BIN)/python -m pytest
 
 lint: setup
