@@ -79,7 +79,7 @@ class RunMetrics:
 
 
 # Keys whose values depend on the wall clock; excluded when comparing runs for determinism.
-WALL_CLOCK_KEYS = ("wall_s", "rtf", "planner_latency_ms")
+WALL_CLOCK_KEYS = ("wall_s", "rtf", "planner_latency_ms", "setup_s")
 
 
 def deterministic_view(summary: dict[str, Any]) -> dict[str, Any]:

@@ -124,6 +124,8 @@ class Twin:
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
+        self.setup_s = 0.0
+        self._estimate_s = 120.0
 
     # -- wiring -------------------------------------------------------------------------
     def _build_components(self) -> None:
@@ -180,7 +182,6 @@ class Twin:
 
         ``progress(t, estimate)`` is called about once per simulated second.
         """
-        wall0 = time.perf_counter()
         interrupted = False
         reason = "finished"
         previous = signal.getsignal(signal.SIGTERM)
@@ -188,7 +189,13 @@ class Twin:
             signal.signal(signal.SIGTERM, _raise_interrupt)
         except ValueError:  # not the main thread
             previous = None
+        setup0 = time.perf_counter()
         self._open_logs()
+        self._estimate_s = self._estimate()
+        # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
+        # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
+        self.setup_s = time.perf_counter() - setup0
+        wall0 = time.perf_counter()
         try:
             reason = self._loop(progress)
         except KeyboardInterrupt:
@@ -226,7 +233,7 @@ class Twin:
                                       self.cfg.seed, h, product.cell.mode))
         hout = self.human.outputs()
         self.hand = (hout.hand_x, hout.hand_y, hout.hand_z)
-        estimate = self._estimate()
+        estimate = self._estimate_s
         next_progress = 0
         n = 0
         realtime = self.cfg.external_emulator if self.cfg.realtime is None else self.cfg.realtime
@@ -600,7 +607,7 @@ class Twin:
             makespan=makespan, protective_stops=self.monitor.stops,
             time_in_stop_s=self.monitor.time_in_stop_steps * self.h, wall_s=wall, interrupted=interrupted,
             finished=reason == "finished", reason=reason,
-            extra={"run_id": self.run_id, "mode": self.product.cell.mode,
+            extra={"run_id": self.run_id, "mode": self.product.cell.mode, "setup_s": round(self.setup_s, 6),
                    "can_stats": dict(getattr(self.driver, "stats", {}) or {})},
         )
         try:

@@ -265,6 +265,10 @@ def recompute(log: RunLog) -> Kpis:
             src[k] = "not in log"
     if v["planner_latency_ms"] is None:
         src["planner_latency_ms"] = "not in log"
+    # Any other wall-clock figure the twin records (keys added later) is shown as it is.
+    for k, x in wall.items():
+        if k not in v:
+            v[k], src[k] = x, FROM_WALL
     # Anything else the final record carries (keys added later) is shown as it is.
     for k, x in final.items():
         if k not in v and k not in ("final", "t_s"):
