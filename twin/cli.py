@@ -125,11 +125,16 @@ def plan_cmd(
         out["scenario"] = sc.name
         print(json.dumps(out, indent=2))
         return
-    table = Table(title=f"{sc.name} / {planner} / seed {seed}")
+    print_evaluation(sc.product, res, f"{sc.name} / {planner} / seed {seed}")
+
+
+def print_evaluation(product, res, title: str) -> None:
+    """The sequence table, T, S and the violations of a kinematic-evaluator run."""
+    table = Table(title=title)
     for col in ("#", "task", "name", "worker", "start s", "end s", "outcome"):
         table.add_column(col)
     for i, a in enumerate(res.assignments, 1):
-        table.add_row(str(i), a["task"], sc.product.task(a["task"]).name, a["worker"], f"{a['start_s']:.2f}",
+        table.add_row(str(i), a["task"], product.task(a["task"]).name, a["worker"], f"{a['start_s']:.2f}",
                       f"{a['end_s']:.2f}", a["outcome"])
     console.print(table)
     console.print(f"makespan T = {res.makespan_s:.2f} s   safety index S = {res.safety_index:.4f}   "

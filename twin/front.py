@@ -26,7 +26,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from twin.cli import fail
+from twin.cli import fail, print_evaluation
 
 console = Console()
 DEFAULT_DIR = Path("logs") / "plan"
@@ -159,17 +159,6 @@ def plan_front(sc, planner_id: str, *, seed: int, config: dict, pick: int | None
     console.print(front_table(members, k, title))
     console.print(f"chosen K = {k} ({rule}): {chosen.label()}   profit {chosen.profit:.2f}   cost {chosen.cost:.2f}"
                   f"   time {chosen.time:.2f} s" + (f"   excluded {','.join(chosen.excluded)}" if chosen.excluded else ""))
-    table = Table(title=f"{sc.name} / {planner_id} / seed {seed} / plan K={k}")
-    for col in ("#", "task", "name", "worker", "start s", "end s", "outcome"):
-        table.add_column(col)
-    for i, a in enumerate(res.assignments, 1):
-        table.add_row(str(i), a["task"], product.task(a["task"]).name, a["worker"], f"{a['start_s']:.2f}",
-                      f"{a['end_s']:.2f}", a["outcome"])
-    console.print(table)
-    console.print(f"makespan T = {res.makespan_s:.2f} s   safety index S = {res.safety_index:.4f}   "
-                  f"min separation = {res.min_separation_m:.3f} m   violations = {len(res.violations)}")
-    for v in res.violations:
-        console.print(f"  [red]violation[/red] {v['kind']} at {v['t_s']:.2f} s: task {v['task']} "
-                      f"{v['worker']}: {v['detail']}")
+    print_evaluation(product, res, f"{sc.name} / {planner_id} / seed {seed} / plan K={k}")
     for p in written:
         console.print(f"wrote {p}")

@@ -123,3 +123,36 @@ def frame_logger(path: str | Path) -> can.Listener:
     ``.log`` output. Call ``stop()`` to flush and close.
     """
     return can.Logger(str(path))
+
+
+class FrameEndpoint:
+    """What the driver and the device share: send frames on ``self.bus``, keep them in ``self.frames``
+    and hand them to ``self.listeners`` (log writers), stamped with the caller's time.
+
+    Expects ``bus``, ``channel_name``, ``record_frames``, ``frames`` and ``listeners`` attributes.
+    """
+
+    bus: can.BusABC
+    channel_name: str
+    record_frames: bool
+    frames: list[FrameRecord]
+    listeners: list[can.Listener]
+
+    def _send_frame(self, frame_id: int, data: bytes, t: float) -> bool:
+        """Send one frame at time ``t``; False when the bus refused it (counted by the caller)."""
+        rec = FrameRecord(t, frame_id, data, "tx")
+        msg = to_message(rec, self.channel_name)
+        try:
+            self.bus.send(msg)
+        except can.CanError:
+            return False
+        self._record(rec, msg)
+        return True
+
+    def _record(self, rec: FrameRecord, msg: can.Message | None = None) -> None:
+        if self.record_frames:
+            self.frames.append(rec)
+        if self.listeners:
+            msg = msg or to_message(rec, self.channel_name)
+            for listener in self.listeners:
+                listener(msg)

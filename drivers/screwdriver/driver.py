@@ -42,7 +42,7 @@ from typing import Literal
 import can
 
 from drivers.screwdriver import codec
-from drivers.screwdriver.bus import AttachedLog, FrameRecord, frame_logger, open_bus, to_message
+from drivers.screwdriver.bus import AttachedLog, FrameEndpoint, FrameRecord, frame_logger, open_bus
 from drivers.screwdriver.codec import (
     Condition,
     DeviceState,
@@ -137,7 +137,7 @@ class DriverStats:
         return getattr(self, key)
 
 
-class ScrewdriverDriver:
+class ScrewdriverDriver(FrameEndpoint):
     """The cobot's side of the screwdriver protocol on a python-can bus.
 
     Args:
@@ -350,23 +350,10 @@ class ScrewdriverDriver:
         self._transmit(frame_id, data, t)
 
     def _transmit(self, frame_id: int, data: bytes, t: float) -> None:
-        rec = FrameRecord(t, frame_id, data, "tx")
-        msg = to_message(rec, self.channel_name)
-        try:
-            self.bus.send(msg)
-        except can.CanError:
+        if self._send_frame(frame_id, data, t):
+            self.stats.tx += 1
+        else:
             self.stats.send_errors += 1
-            return
-        self.stats.tx += 1
-        self._record(rec, msg)
-
-    def _record(self, rec: FrameRecord, msg: can.Message | None = None) -> None:
-        if self.record_frames:
-            self.frames.append(rec)
-        if self.listeners:
-            msg = msg or to_message(rec, self.channel_name)
-            for listener in self.listeners:
-                listener(msg)
 
     def _on_frame(self, msg: can.Message, t: float) -> None:
         if msg.is_error_frame or msg.is_remote_frame:

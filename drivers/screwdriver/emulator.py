@@ -56,10 +56,10 @@ from drivers.screwdriver.bus import (
     DEFAULT_CHANNELS,
     DEFAULT_UDP_PORT,
     BusConfigError,
+    FrameEndpoint,
     FrameRecord,
     frame_logger,
     open_bus,
-    to_message,
 )
 from drivers.screwdriver.codec import Command, Condition, DeviceState, Direction, Engage, FaultCode
 from drivers.screwdriver.loosening import LooseningState, ScrewModel, draw_screw
@@ -116,7 +116,7 @@ class _Job:
     stall_ticks: int = 0
 
 
-class ScrewdriverEmulator:
+class ScrewdriverEmulator(FrameEndpoint):
     """The virtual screwdriver on a python-can bus (see the module docstring)."""
 
     def __init__(
@@ -414,23 +414,10 @@ class ScrewdriverEmulator:
                 self._transmit(frame_id, data, t)
 
     def _transmit(self, frame_id: int, data: bytes, t: float) -> None:
-        rec = FrameRecord(t, frame_id, data, "tx")
-        msg = to_message(rec, self.channel_name)
-        try:
-            self.bus.send(msg)
-        except can.CanError:
+        if self._send_frame(frame_id, data, t):
+            self.stats.tx += 1
+        else:
             self.stats.dropped_tx += 1
-            return
-        self.stats.tx += 1
-        self._record(rec, msg)
-
-    def _record(self, rec: FrameRecord, msg: can.Message | None = None) -> None:
-        if self.record_frames:
-            self.frames.append(rec)
-        if self.listeners:
-            msg = msg or to_message(rec, self.channel_name)
-            for listener in self.listeners:
-                listener(msg)
 
 
 # --------------------------------------------------------------------------- process entry point

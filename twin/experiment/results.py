@@ -27,41 +27,17 @@ PLOTTED = (("makespan_s", "makespan T [s]"), ("safety_index", "safety index S (0
            ("idle_human_s", "idle human [s]"), ("idle_robot_s", "idle robot [s]"))
 
 
-def _mean(xs: Sequence[Any]) -> float | None:
-    ys = [float(x) for x in xs if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)]
-    return sum(ys) / len(ys) if ys else None
-
-
 def row_of(ep: Episode, axes: Sequence[str]) -> dict[str, Any]:
+    from twin.review.compare import flatten  # the one place that turns a summary into comparable numbers
+
     s = read_summary(ep.out_dir) or {}
-    idle = s.get("idle_time_s") or {}
-    errs = [e.get("error_m") for e in s.get("prediction_error_m") or [] if isinstance(e, dict)]
     row: dict[str, Any] = {"episode": ep.id, "engine": ep.engine, "scenario": ep.scenario, "planner": ep.planner,
                            "seed": ep.seed}
     for k in axes:
         row[k] = ep.params.get(k)
-    row.update({
-        "finished": bool(s.get("finished")),
-        "end_reason": s.get("end_reason"),
-        "makespan_s": s.get("makespan_s"),
-        "safety_index": s.get("safety_index"),
-        "tasks_done": s.get("tasks_done"),
-        "tasks_failed": s.get("tasks_failed"),
-        "min_separation_m": s.get("min_separation_m"),
-        "protective_stops": s.get("protective_stops"),
-        "time_in_stop_s": s.get("time_in_stop_s"),
-        "violations": len(s["violations"]) if isinstance(s.get("violations"), list) else None,
-        "unsafe_assignments": s.get("unsafe_assignments"),
-        "idle_human_s": idle.get("human"),
-        "idle_robot_s": idle.get("robot"),
-        "hand_path_length_m": s.get("hand_path_length_m"),
-        "prediction_error_m": _mean(errs),
-        "can_frames": s.get("can_frames"),
-        "sim_time_s": s.get("sim_time_s"),
-        "wall_s": s.get("wall_s"),
-        "rtf": s.get("rtf"),
-        "planner_latency_ms": _mean(s.get("planner_latency_ms") or []),
-    })
+    row.update({"finished": bool(s.get("finished")), "end_reason": s.get("end_reason")})
+    row.update(flatten(s))
+    row.update({"can_frames": s.get("can_frames"), "sim_time_s": s.get("sim_time_s"), "wall_s": s.get("wall_s")})
     return row
 
 
