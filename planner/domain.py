@@ -94,9 +94,12 @@ class Product:
     description: str = ""
     directions: tuple[str, ...] = ()
     _index: Mapping[str, int] = field(init=False, repr=False, compare=False)
+    # An AND/OR product (002): some tasks are alternatives of others.
+    has_alternatives: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_index", {t.id: i for i, t in enumerate(self.tasks)})
+        object.__setattr__(self, "has_alternatives", any(t.exclusive_with for t in self.tasks))
 
     def task(self, task_id: str) -> Task:
         return self.tasks[self._index[task_id]]
@@ -140,6 +143,8 @@ def exclusive(a: Task, b: Task) -> bool:
 def unreachable(product: Product, done: frozenset[str] | set[str]) -> frozenset[str]:
     """Tasks that can no longer be done once ``done`` is: an alternative of a done task (002 Eq. 16),
     or blocked because an AND predecessor, or every OR predecessor, is itself unreachable."""
+    if not product.has_alternatives:
+        return frozenset()
     out = {t.id for t in product.tasks if t.id not in done
            and any(exclusive(t, product.task(d)) for d in done)}
     if not out:

@@ -45,10 +45,14 @@ def _bare_mj_step(scenario: str, seconds: float) -> dict[str, Any]:
     cell = Cell(load(scenario).product)
     n = int(round(seconds / cell.timestep))
     m, d = cell.model, cell.data
-    t0 = time.perf_counter()
-    for _ in range(n):
+    for _ in range(500):  # warm caches, as the twin's own steps are warm
         mujoco.mj_step(m, d)
-    wall = time.perf_counter() - t0
+    wall = float("inf")
+    for _ in range(3):  # best of three: the baseline should be the fastest physics can go here
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        wall = min(wall, time.perf_counter() - t0)
     return {"sim_s": seconds, "wall_s": wall, "rtf": seconds / wall, "us_per_step": wall / n * 1e6}
 
 
