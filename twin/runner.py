@@ -89,6 +89,10 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
             summary = twin.run(progress)
             bar.update(job, completed=100.0, status=f"sim {summary['sim_time_s']:.1f} s")
     print_summary(summary, out_dir)
+    if summary["interrupted"]:
+        import typer
+
+        raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
     return summary
 
 
