@@ -216,17 +216,22 @@ def shipped_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
-def load(name_or_path: str | Path) -> Scenario:
-    path = resolve(name_or_path)
-    label = path.name if path.parent == SCENARIO_DIR else str(path)
+def read_toml(path: Path, label: str, error: type[Exception] = ScenarioError) -> tuple[dict[str, Any], str]:
+    """A TOML file's table and text; an unreadable or malformed file is one ``error([line])``."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ScenarioError([f"{label}: file: cannot read ({exc.strerror or exc})"]) from None
+        raise error([f"{label}: file: cannot read ({exc.strerror or exc})"]) from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError([f"{label}: toml: {exc}"]) from None
+        raise error([f"{label}: toml: {exc}"]) from None
+
+
+def load(name_or_path: str | Path) -> Scenario:
+    path = resolve(name_or_path)
+    label = path.name if path.parent == SCENARIO_DIR else str(path)
+    data, _ = read_toml(path, label)
     return from_dict(data, label, path)
 
 

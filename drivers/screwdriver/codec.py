@@ -32,7 +32,7 @@ from __future__ import annotations
 import functools
 import math
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import IntEnum
 from pathlib import Path
 from typing import Any
@@ -293,33 +293,10 @@ def encode_heartbeat(*, alive: int, state: DeviceState) -> tuple[int, bytes]:
 
 
 def encode(message: Message) -> tuple[int, bytes]:
-    """Pack any typed message."""
-    if isinstance(message, Command):
-        return encode_command(
-            seq=message.seq,
-            enable=message.enable,
-            direction=message.direction,
-            start=message.start,
-            stop=message.stop,
-            fault_reset=message.fault_reset,
-            torque_limit_nm=message.torque_limit_nm,
-            speed_rpm=message.speed_rpm,
-            release_angle_deg=message.release_angle_deg,
-        )
-    if isinstance(message, Status):
-        return encode_status(
-            state=message.state,
-            fault=message.fault,
-            enabled=message.enabled,
-            torque_nm=message.torque_nm,
-            speed_rpm=message.speed_rpm,
-            angle_deg=message.angle_deg,
-            seq_echo=message.seq_echo,
-        )
-    if isinstance(message, Engage):
-        return encode_engage(screw_key=message.screw_key, condition=message.condition)
-    if isinstance(message, Heartbeat):
-        return encode_heartbeat(alive=message.alive, state=message.state)
+    """Pack any typed message (its fields are the encoder's keyword arguments, name for name)."""
+    encoder = {Command: encode_command, Status: encode_status, Engage: encode_engage,
+               Heartbeat: encode_heartbeat}[type(message)]
+    return encoder(**{f.name: getattr(message, f.name) for f in fields(message)})
     raise TypeError(f"not a screwdriver message: {message!r}")
 
 

@@ -29,12 +29,11 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from twin.scenario import ScenarioError
+from twin.scenario import ScenarioError, read_toml
 
 ENGINES = ("twin", "evaluator")
 MODES = ("parallel", "sequential")
@@ -135,14 +134,7 @@ def load_sweep(path: str | Path) -> Sweep:
     """Read and validate a sweep file; raise ``SweepError`` with every problem found."""
     path = Path(path)
     label = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise SweepError([f"{label}: file: cannot read ({exc.strerror or exc})"]) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError([f"{label}: toml: {exc}"]) from None
+    data, text = read_toml(path, label, SweepError)
     return from_dict(data, label, path, text)
 
 
