@@ -1,6 +1,6 @@
 """rhc-v1 decision latency and cnn-v1 accuracy / inference time.
 
-Run: ``.venv/bin/python -m benchmarks.bench_rhc [--episodes K] [--scenes N] [--json]``;
+Run: ``.venv/bin/python -m benchmarks.bench_rhc [--episodes K] [--scenes N] [--twin-seeds S] [--json]``;
 ``bench_rhc()`` returns the same numbers as a dict for ``twin bench``.
 
 Latency is the wall time of ``decide`` over whole episodes in the kinematic
@@ -10,7 +10,8 @@ precomputation included) and keep each decision's fastest replay, which
 removes pre-emption on a shared machine; ``raw`` columns are the times as
 they happened in the episode.
 The CNN is scored on freshly generated FMU scenes (a seed the shipped
-weights never saw) against rule-v1 on the same scenes.
+weights never saw) against rule-v1 on the same scenes, and both predictors
+on the stand-by moves of the twin's own runs (``twin_rounds``).
 """
 
 from __future__ import annotations
@@ -143,17 +144,71 @@ def cnn(scenes: int = 3000, seed: int = 20261212) -> dict[str, Any]:
             "inference_ms_p50": float(np.median(times) * 1e3), "inference_ms_p99": float(np.percentile(times, 99) * 1e3)}
 
 
-def bench_rhc(episodes: int = 30, scenes: int = 3000) -> dict[str, Any]:
-    return {"latency": latency(episodes), "cnn": cnn(scenes)}
+def twin_rounds(seeds: int = 2, planners: tuple[str, ...] = ("greedy-v1", "rhc-v1"),
+                scenarios: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """rule-v1 and cnn-v1 judged on the stand-by moves the twin's own human makes.
+
+    Every shipped scenario runs in the full twin (MuJoCo, FMU, CAN; no logs) with
+    each planner and seed. Whenever a task goes to the human, both predictors see
+    the same cell state; when the FMU's hand picks its stand-by point, each is
+    scored against the sector it actually moved in. The FMU's rule counts show
+    how often the comfort rule (away from the robot) decided the move, which is
+    where rule-v1 and the FMU agree by construction.
+    """
+    from planner.predictor import make_predictor
+    from twin.orchestrator import Twin, TwinConfig
+    from twin.predictor_data import DEFAULT_FMU
+    from twin.scenario import load, shipped_names
+
+    if not DEFAULT_FMU.is_file():
+        return {"skipped": f"{DEFAULT_FMU} not built"}
+    rows: list[dict[str, Any]] = []
+
+    class ShadowTwin(Twin):
+        def _dispatch(self, a, t, predicted, predicted_dir) -> None:
+            if a.worker == "human":
+                st = self._state(t)
+                self.shadow = {k: p.predict(st, a.task, self.product).direction for k, p in self.shadows.items()}
+            super()._dispatch(a, t, predicted, predicted_dir)
+
+        def _standby_reached(self, t, hout) -> None:
+            rows.append({"scenario": self.scenario.name, "fmu_rule": int(hout.standby_rule),
+                         "moved": int(hout.standby_direction), **self.shadow})
+            super()._standby_reached(t, hout)
+
+    names = scenarios or tuple(shipped_names())
+    for name in names:
+        sc = load(name)
+        for planner in planners:
+            for seed in range(seeds):
+                cfg = TwinConfig(planner=planner, predictor="rule-v1" if planner == "rhc-v1" else "none", seed=seed,
+                                 macro_step=sc.run.macro_step, logging=False, rerun=False)
+                twin = ShadowTwin(sc, cfg)
+                twin.shadows = {k: make_predictor(k, sc.product) for k in ("rule-v1", "cnn-v1")}
+                twin.run()
+    n = len(rows)
+    acc = {k: sum(r[k] == r["moved"] for r in rows) / max(n, 1) for k in ("rule-v1", "cnn-v1")}
+    away = sum(r["fmu_rule"] == 1 for r in rows) / max(n, 1)
+    return {"stand_by_moves": n, "runs": len(names) * len(planners) * seeds,
+            "rule_v1_accuracy": acc["rule-v1"], "cnn_v1_accuracy": acc["cnn-v1"], "comfort_rule_share": away}
+
+
+def bench_rhc(episodes: int = 30, scenes: int = 3000, twin_seeds: int = 0) -> dict[str, Any]:
+    res = {"latency": latency(episodes), "cnn": cnn(scenes)}
+    if twin_seeds:
+        res["twin_rounds"] = twin_rounds(twin_seeds)
+    return res
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=30)
     ap.add_argument("--scenes", type=int, default=3000)
+    ap.add_argument("--twin-seeds", type=int, default=2,
+                    help="seeds per shipped scenario and planner for the in-twin predictor check (0: skip)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args()
-    res = bench_rhc(a.episodes, a.scenes)
+    res = bench_rhc(a.episodes, a.scenes, a.twin_seeds)
     if a.json:
         print(json.dumps(res, indent=2))
         return
@@ -169,6 +224,8 @@ def main() -> None:
                   f"{s['p50_vs_greedy']:.1f}x" if "p50_vs_greedy" in s else "-")
     Console().print(t)
     Console().print(res["cnn"])
+    if "twin_rounds" in res:
+        Console().print(res["twin_rounds"])
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.predictor.base import COMFORT_DISTANCE, sector_of
-from planner.predictor.image import Window, render
+from planner.predictor.image import Window, hand_window, render
 from planner.predictor.rule import rule_direction
 
 DEFAULT_FMU = Path(__file__).resolve().parent.parent / "fmus" / "build" / "human_motion.fmu"
@@ -54,8 +54,7 @@ class Scene:
     robot: np.ndarray
 
     def window(self, half_width: float = 0.32, size: int = 64) -> Window:
-        c = self.tasks[:, :2].mean(axis=0)
-        return Window(float(c[0]), float(c[1]), half_width, size)
+        return hand_window(tuple(self.tasks[self.human_task]), half_width, size)
 
     def unfinished_xy(self) -> np.ndarray:
         keep = ~self.done
@@ -215,7 +214,7 @@ def generate(n: int, seed: int, fmu: Path | str = DEFAULT_FMU, *, size: int = 64
             sc = random_scene(rng)
             p = sc.tasks[sc.human_task]
             out = human.standby(p, sc.robot, standby_hint(p[:2], sc.unfinished_xy()))
-            images[i] = render(sc.window(half_width, size), sc.tasks[:, :2], sc.done, sc.human_task,
+            images[i] = render(sc.window(half_width, size), sc.tasks, sc.done, sc.human_task,
                                tuple(float(v) for v in sc.robot))
             labels[i] = out["direction"]
             rules[i] = rule_sector(sc)

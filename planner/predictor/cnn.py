@@ -1,7 +1,8 @@
 """``cnn-v1``: the CNN human-behaviour predictor of 000 Sec. III-B (Fig. 7).
 
-Convolution, ReLU and max-pooling three times, then two fully connected
-layers and a softmax over the 8 hand-moving directions of 000 Fig. 5b. The
+Convolution and ReLU, a pooling layer, fully connected layers and a softmax
+over the 8 hand-moving directions of 000 Fig. 5b, the layer kinds of 000
+Fig. 7; the pooling is an average weighted by position (``DirectionCNN``). The
 predicted stand-by is the task position moved the stand-by distance along
 the centre of the most probable sector. Runs on the CPU in one thread.
 """
@@ -17,26 +18,26 @@ from torch import nn
 
 from planner.domain import CellState, Product
 from planner.predictor.base import N_SECTORS, STANDBY_DISTANCE, Prediction, offset, sector_angle
-from planner.predictor.image import Window, product_window, render_state
+from planner.predictor.image import render_state
 
 SHIPPED = Path(__file__).with_name("cnn_v1.pt")
+# What the scenario images look like (planner/predictor/image.py); weights only fit the layout they saw.
+IMAGE_LAYOUT = "hand-centred, shaded robot"
 
 
 class DirectionCNN(nn.Module):
     """Scenario image (3 x S x S, BGR values in [0, 1]) -> 8 direction logits.
 
-    1. A fixed layer re-centres the view on the human's (blue) task: it finds
-       the blue dot (the soft centroid of the blue-only mask) and resamples
-       the inverted image so that dot sits in the middle, same scale, empty
-       beyond the window's edge. Which way the hand moves depends only on
-       where the other dots lie relative to the hand.
+    1. The image is inverted so the white background is 0; the human's task
+       is the middle pixel (``image.hand_window``).
     2. Convolution + ReLU layers tell the dot kinds apart (unfinished,
-       finished, robot) pixel by pixel.
+       finished, robot and its shade, the hand) pixel by pixel.
     3. Moment pooling: each feature map is pooled into its mass and its
        first and second moments about the hand (sums of F, F*x, F*y,
        F*(x^2 + y^2)) -- an average pooling weighted by position -- and the
-       moments over the mass (the centroid). The mean direction of the
-       unfinished tasks and where the robot stands are functions of exactly
+       moments over the mass (the centroid). The direction to the unfinished
+       tasks' centroid, where the robot stands and how far (its second
+       moment), and how high (its shade's mass) are functions of exactly
        these numbers.
     4. Fully connected layers and the softmax over 8 sectors (000 Fig. 7).
 
@@ -47,12 +48,10 @@ class DirectionCNN(nn.Module):
     def __init__(self, size: int = 64, width: int = 8) -> None:
         super().__init__()
         w = width
-        lin = (torch.arange(size, dtype=torch.float32) * 2 + 1) / size - 1  # pixel centres, align_corners=False
+        lin = (torch.arange(size, dtype=torch.float32) * 2 + 1) / size - 1  # pixel centres in [-1, 1]
         gx = lin[None, :].expand(size, size).clone()
         gy = lin[:, None].expand(size, size).clone()
-        self.register_buffer("grid_x", gx, persistent=False)
-        self.register_buffer("grid_y", gy, persistent=False)
-        # Moment weights in the re-centred view (+y up in the world is -row).
+        # Moment weights about the hand, the image centre (+y up in the world is -row).
         self.register_buffer("moments", torch.stack([torch.ones_like(gx), gx, -gy, gx * gx + gy * gy]),
                              persistent=False)
         self.scale = 64.0 / (size * size)
@@ -70,23 +69,8 @@ class DirectionCNN(nn.Module):
         centroid = m[:, :, 1:] / (m[:, :, :1] + 0.05)
         return torch.cat([m, centroid], dim=2).flatten(1)
 
-    def recentre(self, x: torch.Tensor) -> torch.Tensor:
-        """Inverted image (background 0) shifted so the blue dot is at the centre."""
-        blue = torch.relu(x[:, 0] - torch.maximum(x[:, 1], x[:, 2]))
-        mass = blue.sum(dim=(1, 2)).clamp_min(1e-6)
-        bx = (blue * self.grid_x).sum(dim=(1, 2)) / mass
-        by = (blue * self.grid_y).sum(dim=(1, 2)) / mass
-        n = x.shape[0]
-        theta = torch.zeros(n, 2, 3, dtype=x.dtype)
-        theta[:, 0, 0] = 1.0
-        theta[:, 1, 1] = 1.0
-        theta[:, 0, 2] = bx
-        theta[:, 1, 2] = by
-        grid = nn.functional.affine_grid(theta, list(x.shape), align_corners=False)
-        return nn.functional.grid_sample(1.0 - x, grid, padding_mode="zeros", align_corners=False)
-
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.head(self.pool(self.features(self.recentre(x))))
+        return self.head(self.pool(self.features(1.0 - x)))  # inverted: the white background is 0
 
     def init_weights(self, generator: torch.Generator) -> None:
         """Seeded initialisation from a local generator (no global seeding)."""
@@ -108,8 +92,12 @@ def save_checkpoint(path: Path, model: DirectionCNN, meta: dict[str, Any]) -> No
 
 
 def load_checkpoint(path: Path) -> tuple[DirectionCNN, dict[str, Any]]:
+    """Weights and metadata; ``OSError`` (one line) when they were trained on another image layout."""
     ck = torch.load(path, map_location="cpu", weights_only=True)
     meta = ck["meta"]
+    if meta.get("image") != IMAGE_LAYOUT:
+        raise OSError(f"weights file {path}: trained on scenario images {meta.get('image', 'v1')!r}, this version "
+                      f"draws {IMAGE_LAYOUT!r} (retrain them with `twin train-predictor`)")
     model = DirectionCNN(size=int(meta["size"]), width=int(meta["width"]))
     model.load_state_dict(ck["state_dict"])
     model.eval()
@@ -126,7 +114,6 @@ class CNNPredictor:
         self.meta = meta
         self.standby_distance = float(standby_distance if standby_distance is not None
                                       else meta.get("standby_distance", STANDBY_DISTANCE))
-        self._windows: dict[int, Window] = {}
 
     @classmethod
     def load(cls, weights: str | Path | None = None, standby_distance: float | None = None) -> CNNPredictor:
@@ -137,21 +124,13 @@ class CNNPredictor:
         model, meta = load_checkpoint(path)
         return cls(model, meta, standby_distance)
 
-    def window(self, product: Product) -> Window:
-        key = id(product)
-        w = self._windows.get(key)
-        if w is None:
-            w = product_window(product, float(self.meta["half_width"]), int(self.meta["size"]))
-            self._windows = {key: w}
-        return w
-
     def probabilities(self, images: np.ndarray) -> np.ndarray:
         """Softmax scores (N, 8) for uint8 images (N, S, S, 3)."""
         with torch.inference_mode():
             return torch.softmax(self.model(to_tensor(images)), dim=1).numpy()
 
     def predict(self, state: CellState, task_id: str, product: Product) -> Prediction:
-        img = render_state(state, task_id, product, self.window(product))
+        img = render_state(state, task_id, product, float(self.meta["half_width"]), int(self.meta["size"]))
         probs = self.probabilities(img[None])[0]
         k = int(np.argmax(probs))
         pos = offset(product.task(task_id).position, sector_angle(k), self.standby_distance)

@@ -10,7 +10,18 @@ import pytest
 from planner.domain import CellState, Product, Task, WorkerState
 from planner.predictor import KNOWN, PredictorError, make_predictor
 from planner.predictor.base import COMFORT_DISTANCE, STANDBY_DISTANCE, Prediction, sector_angle, sector_of
-from planner.predictor.image import BLACK, BLUE, GRAY, RED, Window, product_window, render, render_state
+from planner.predictor.image import (
+    BLACK,
+    BLUE,
+    GRAY,
+    PALE,
+    RED,
+    Window,
+    hand_window,
+    render,
+    render_state,
+    robot_colour,
+)
 from planner.predictor.rule import rule_direction
 from twin.predictor_data import DEFAULT_FMU, FMUHuman, Scene, random_scene, rule_sector, standby_hint
 from twin.scenario import load
@@ -109,9 +120,10 @@ def test_images_follow_000_fig_6() -> None:
     state = CellState(t=0.0, done=frozenset({"7", "8"}), remaining=tuple(t for t in product.ids if t not in "78"),
                       workers={"human": WorkerState(False, (0.8, 0.0, 0.1)),
                                "robot": WorkerState(False, (0.2, -0.6, 0.3))})
-    w = product_window(product)
-    img = render_state(state, "12", product, w)
+    img = render_state(state, "12", product)
     assert img.shape == (64, 64, 3) and img.dtype == np.uint8
+    w = hand_window(product.task("12").position)
+    assert w.pixel(*product.task("12").position[:2]) == (31.5, 31.5)  # the hand is the middle of the view
 
     def at(tid: str) -> tuple[int, ...]:
         x, y = w.pixel(*product.task(tid).position[:2])
@@ -119,18 +131,37 @@ def test_images_follow_000_fig_6() -> None:
 
     assert at("12") == BLUE
     assert at("9") == BLACK or at("9") == BLUE  # neighbours may overlap at 1 cm per pixel
-    # The robot is outside the window: drawn red on the border, towards it.
-    red = np.argwhere((img[:, :, 2] > 200) & (img[:, :, 0] < 60) & (img[:, :, 1] < 60))
+    # The robot is outside the window: drawn on the border, towards it (left and down of the hand).
+    red = np.argwhere((img[:, :, 2] > 200) & (img[:, :, 0] < 220) & (img[:, :, 0] == img[:, :, 1]) &
+                      (img[:, :, 0] < img[:, :, 2] - 30))
     assert len(red) > 0
     cy, cx = red.mean(axis=0)
-    assert cx < 32 and cy > 32  # robot at -x, -y of the product: left, bottom
+    t12 = product.task("12").position
+    assert cx < 31.5 and cy > 31.5
     assert min(cx, 63 - cy) < 6
-    # Gray for finished tasks, on a synthetic layout without overlaps.
+    assert math.atan2(31.5 - cy, cx - 31.5) == pytest.approx(math.atan2(-0.6 - t12[1], 0.2 - t12[0]), abs=0.08)
+    # Gray for finished tasks, on a synthetic layout without overlaps; a level tool is full red.
     win = Window(0.0, 0.0)
-    xy = np.array([[-0.2, 0.0], [0.0, 0.0], [0.2, 0.1]])
-    img = render(win, xy, np.array([True, False, False]), 2, (0.0, -0.2))
-    px = [tuple(int(v) for v in img[int(win.pixel(*q)[1]), int(win.pixel(*q)[0])]) for q in xy]
+    xy = np.array([[-0.2, 0.0, 0.05], [0.0, 0.0, 0.05], [0.2, 0.1, 0.05]])
+    img = render(win, xy, np.array([True, False, False]), 2, (0.0, -0.2, 0.05))
+    px = [tuple(int(v) for v in img[int(win.pixel(*q[:2])[1]), int(win.pixel(*q[:2])[0])]) for q in xy]
     assert px == [GRAY, BLACK, BLUE]
     rx, ry = win.pixel(0.0, -0.2)
     assert tuple(int(v) for v in img[int(ry), int(rx)]) == RED
 
+
+def test_robot_shade_shows_the_tool_height_above_the_hand() -> None:
+    """The comfort rule is 3-D: the same top-view spot reads differently with the tool 5 or 25 cm up."""
+    assert robot_colour(0.0) == RED and robot_colour(-0.0) == RED
+    assert robot_colour(0.3) == robot_colour(0.9) == (PALE, PALE, 255)
+    shades = [robot_colour(h)[0] for h in (0.0, 0.05, 0.1, 0.2, 0.29)]
+    assert shades == sorted(shades) and len(set(shades)) == len(shades)
+    assert robot_colour(-0.1) == robot_colour(0.1)  # below the hand counts like above
+    win = Window(0.0, 0.0)
+    tasks = np.array([[0.0, 0.0, 0.1], [0.1, 0.1, 0.0]])
+    low = render(win, tasks, np.array([False, False]), 0, (0.2, 0.0, 0.12))
+    high = render(win, tasks, np.array([False, False]), 0, (0.2, 0.0, 0.35))
+    rx, ry = (int(v) for v in win.pixel(0.2, 0.0))
+    assert tuple(int(v) for v in low[ry, rx]) == robot_colour(0.02)
+    assert tuple(int(v) for v in high[ry, rx]) == robot_colour(0.25)
+    assert (low != high).any() and (low[:, :40] == high[:, :40]).all()  # only the robot's dot differs

@@ -1,4 +1,4 @@
-"""cnn-v1: the shipped weights on fresh FMU scenes, the re-centring layer, the training loop."""
+"""cnn-v1: the shipped weights on fresh FMU scenes, the moment pooling, the training loop."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import torch
 from planner.domain import CellState, WorkerState
 from planner.predictor import make_predictor
 from planner.predictor.base import sector_angle
-from planner.predictor.cnn import SHIPPED, DirectionCNN, to_tensor
+from planner.predictor.cnn import SHIPPED, DirectionCNN
 from planner.predictor.image import Window, render
 from planner.predictor.train import predict_labels, split_indices, train
 from twin.predictor_data import DEFAULT_FMU, generate
@@ -19,10 +19,12 @@ from twin.scenario import load
 
 needs_fmu = pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
 
-# The shipped weights score 0.779 on their own held-out split of 4 500 scenes (planner/predictor/cnn_v1.json;
-# rule-v1 0.770 there). On 400 fresh scenes one standard error is ~2 points: 0.70 is about four below,
-# and far above chance (0.125) or a network that lost its geometry.
-THRESHOLD = 0.70
+# The shipped weights score 0.852 on their own held-out split of 14 400 scenes (planner/predictor/cnn_v1.json;
+# rule-v1 0.760 there). On 400 fresh scenes one standard error is ~1.8 points: 0.78 is about four below, and far
+# above chance (0.125), the first product-centred weights (0.78 on their split) or a network that lost its geometry.
+# The paired lead over rule-v1 (9 points on the split, ~2 points standard error here) must stay above 3 points.
+THRESHOLD = 0.78
+LEAD_OVER_RULE = 0.03
 
 
 @needs_fmu
@@ -33,6 +35,7 @@ def test_shipped_weights_score_a_fresh_test_set() -> None:
     acc = float((labels == data.labels).mean())
     rule = float((data.rule_labels == data.labels).mean())
     assert acc >= THRESHOLD, (acc, rule)
+    assert acc >= rule + LEAD_OVER_RULE, (acc, rule)
 
 
 def test_shipped_weights_are_small_and_predict_in_the_sector() -> None:
@@ -52,16 +55,25 @@ def test_shipped_weights_are_small_and_predict_in_the_sector() -> None:
     assert torch.get_num_threads() == 1
 
 
-def test_recentre_puts_the_human_task_in_the_middle() -> None:
-    win = Window(0.0, 0.0)
-    img = render(win, np.array([[0.15, -0.1], [0.0, 0.2]]), np.array([False, False]), 0, (-0.2, 0.0))
-    x = DirectionCNN().recentre(to_tensor(img[None]))[0]  # inverted: blue (B=1,G=0,R=0) -> (0, 1, 1)
-    c = x[:, 31:33, 31:33].mean(dim=(1, 2))
-    assert c[0] < 0.2 and c[1] > 0.8 and c[2] > 0.8
-    # The black dot 0.15 m left of and 0.3 m above the blue one (1 cm per pixel) keeps that offset.
-    black = x.min(dim=0).values
-    row, col = divmod(int(black.argmax()), 64)
-    assert abs(row - (32 - 30)) <= 1 and abs(col - (32 - 15)) <= 1, (row, col)
+def test_pooling_measures_positions_from_the_hand_with_y_up() -> None:
+    """Moment pooling: a feature at 15 px right of and 30 px above the centre has that centroid."""
+    net = DirectionCNN()
+    f = torch.zeros(1, 1, 64, 64)
+    f[0, 0, 32 - 30, 32 + 15] = 1.0  # row 2 is near the top: +y in the world
+    mass, mx, my, m2, cx, cy, c2 = net.pool(f)[0].tolist()
+    px = 2 / 64  # one pixel in the [-1, 1] pooling grid
+    assert mx / mass == pytest.approx((15 + 0.5) * px, abs=1e-6)
+    assert my / mass == pytest.approx((30 - 0.5) * px, abs=1e-6)
+    assert m2 / mass == pytest.approx(((15 + 0.5) * px) ** 2 + ((30 - 0.5) * px) ** 2, rel=1e-5)
+    assert cx / mx == pytest.approx(cy / my)  # the centroid keeps the direction from the hand
+    # A scene image puts the hand in the middle pixel, so directions are about the hand.
+    img = render(Window(0.1, 0.2), np.array([[0.1, 0.2], [0.25, 0.5]]), np.array([False, False]), 0, (0.0, 0.0))
+    assert all(tuple(int(v) for v in img[r, c]) == (255, 0, 0) for r in (31, 32) for c in (31, 32))
+    assert (img[:32] != img[32:][::-1]).any()  # the other dot is above: not mirror-symmetric
+    blue = (255.0 - img[:, :, 1].astype(float)) * (img[:, :, 0] == 255)
+    rows, cols = np.indices(blue.shape)
+    centre = ((blue * rows).sum() / blue.sum(), (blue * cols).sum() / blue.sum())
+    assert centre == pytest.approx((31.5, 31.5), abs=0.15)  # the hand's dot is centred
 
 
 def test_training_is_seeded_and_learns() -> None:
@@ -83,3 +95,13 @@ def test_training_is_seeded_and_learns() -> None:
     s = split_indices(1000, 0)
     assert (len(s.train), len(s.val), len(s.test)) == (700, 150, 150)
     assert len(set(s.train) | set(s.val) | set(s.test)) == 1000
+
+
+def test_weights_for_another_image_layout_are_refused_in_one_line(tmp_path) -> None:
+    """Weights trained on the first, product-centred images would predict nonsense on today's: say so."""
+    from planner.predictor.cnn import save_checkpoint
+
+    old = tmp_path / "old.pt"
+    save_checkpoint(old, DirectionCNN(), {"size": 64, "width": 8, "half_width": 0.32})
+    with pytest.raises(OSError, match=r"old\.pt: trained on scenario images 'v1'.*retrain them"):
+        make_predictor("cnn-v1", config={"weights": str(old)})

@@ -52,3 +52,18 @@ def test_small_training_run_writes_weights_and_report(tmp_path: Path) -> None:
     assert "cnn-v1 training report" in (tmp_path / "w.md").read_text()
     pred = make_predictor("cnn-v1", config={"weights": str(out)})
     assert pred.meta["samples"] == 300
+
+
+@pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
+def test_predictors_are_scored_on_the_twins_own_stand_by_moves() -> None:
+    """The in-twin check sees every stand-by move of the run, and both predictors judge the same moves."""
+    from benchmarks.bench_rhc import twin_rounds
+
+    res = twin_rounds(seeds=1, planners=("greedy-v1",), scenarios=("toybox",))
+    assert res["runs"] == 1
+    # toybox: the human does some of its 7 tasks, each ends in one stand-by move.
+    assert 1 <= res["stand_by_moves"] <= 7
+    for k in ("rule_v1_accuracy", "cnn_v1_accuracy", "comfort_rule_share"):
+        assert 0.0 <= res[k] <= 1.0
+    assert res["rule_v1_accuracy"] * res["stand_by_moves"] == pytest.approx(round(res["rule_v1_accuracy"] *
+                                                                                   res["stand_by_moves"]))

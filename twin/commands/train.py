@@ -9,8 +9,9 @@ from typing import Any
 
 import typer
 
-DEFAULT_SAMPLES = 30000
-DEFAULT_EPOCHS = 12
+DEFAULT_SAMPLES = 96000
+DEFAULT_EPOCHS = 20
+DEFAULT_THREADS = 1
 
 
 def register(app: typer.Typer) -> None:
@@ -22,6 +23,8 @@ def register(app: typer.Typer) -> None:
                                  "The report (.json, .md, _confusion.png) is written next to it."),
         epochs: int = typer.Option(DEFAULT_EPOCHS, "--epochs", help="Training epochs."),
         fmu: Path = typer.Option(None, "--fmu", help="Human-motion FMU (default fmus/build/human_motion.fmu)."),
+        threads: int = typer.Option(DEFAULT_THREADS, "--threads", help="CPU threads for training. The default, 1, "
+                                    "gives bit-identical weights run to run; the small CNN gains little from more."),
     ) -> None:
         """Train the CNN human-behaviour predictor (000 Sec. III-B) on the human FMU's stand-by moves."""
         from twin.cli import fail
@@ -30,6 +33,8 @@ def register(app: typer.Typer) -> None:
             fail(f"--samples: must be >= 200, got {samples}")
         if epochs < 1:
             fail(f"--epochs: must be >= 1, got {epochs}")
+        if threads < 1:
+            fail(f"--threads: must be >= 1, got {threads}")
         from planner.predictor.cnn import SHIPPED
 
         out = out or SHIPPED
@@ -40,12 +45,12 @@ def register(app: typer.Typer) -> None:
         fmu = fmu or DEFAULT_FMU
         if not fmu.is_file():
             fail(f"--fmu: {fmu}: human-motion FMU not found (build it with `make fmu`)")
-        report = run_training(samples=samples, seed=seed, out=out, epochs=epochs, fmu=fmu)
+        report = run_training(samples=samples, seed=seed, out=out, epochs=epochs, fmu=fmu, threads=threads)
         typer.echo(f"cnn-v1 test accuracy {report['test_accuracy']:.3f} (rule-v1 {report['rule_v1_test_accuracy']:.3f}, "
                    f"FMU intended-sector ceiling {report['noise_ceiling']:.3f}); weights {out}")
 
 
-def reproduce_command(samples: int, seed: int, epochs: int, out: Path) -> str:
+def reproduce_command(samples: int, seed: int, epochs: int, out: Path, threads: int = DEFAULT_THREADS) -> str:
     cmd = "twin train-predictor"
     if samples != DEFAULT_SAMPLES:
         cmd += f" --samples {samples}"
@@ -53,6 +58,8 @@ def reproduce_command(samples: int, seed: int, epochs: int, out: Path) -> str:
         cmd += f" --seed {seed}"
     if epochs != DEFAULT_EPOCHS:
         cmd += f" --epochs {epochs}"
+    if threads != DEFAULT_THREADS:
+        cmd += f" --threads {threads}"
     from planner.predictor.cnn import SHIPPED
 
     if out.resolve() != SHIPPED.resolve():
@@ -82,14 +89,15 @@ def inference_ms(model, images, repeats: int = 200) -> float:
         torch.set_num_threads(old)
 
 
-def run_training(samples: int, seed: int, out: Path, epochs: int, fmu: Path) -> dict[str, Any]:
+def run_training(samples: int, seed: int, out: Path, epochs: int, fmu: Path,
+                 threads: int = DEFAULT_THREADS) -> dict[str, Any]:
     """Generate, train, score and write ``out`` plus ``<stem>.json``, ``<stem>.md``, ``<stem>_confusion.png``."""
     import numpy as np
     import torch
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from planner.predictor.base import COMFORT_DISTANCE, STANDBY_DISTANCE
-    from planner.predictor.cnn import DirectionCNN, save_checkpoint
+    from planner.predictor.cnn import IMAGE_LAYOUT, DirectionCNN, save_checkpoint
     from planner.predictor.train import confusion, predict_labels, train
     from twin.predictor_data import generate
 
@@ -107,7 +115,12 @@ def run_training(samples: int, seed: int, out: Path, epochs: int, fmu: Path) -> 
             bar.update(fit, completed=epoch, info=f"loss {row['loss']:.3f}  val {row['val_acc']:.3f}")
             bar.console.print(f"epoch {epoch}: loss {row['loss']:.4f}  validation accuracy {row['val_acc']:.4f}")
 
-        result = train(data.images, data.labels, seed=seed, epochs=epochs, progress=on_epoch)
+        old_threads = torch.get_num_threads()
+        torch.set_num_threads(threads)  # fixed, so the reductions (and the weights) repeat run to run
+        try:
+            result = train(data.images, data.labels, seed=seed, epochs=epochs, progress=on_epoch)
+        finally:
+            torch.set_num_threads(old_threads)
     t_total = time.perf_counter() - t_start
     model = result.model
     te = result.split.test
@@ -118,20 +131,23 @@ def run_training(samples: int, seed: int, out: Path, epochs: int, fmu: Path) -> 
     rule_acc = float((data.rule_labels[te] == truth).mean())
     ceiling = float((data.intended[te] == truth).mean())
     val_acc = max(r["val_acc"] for r in result.history)
-    meta = {"size": int(data.images.shape[1]), "width": 8, "half_width": 0.32, "standby_distance": STANDBY_DISTANCE,
+    meta = {"image": IMAGE_LAYOUT, "size": int(data.images.shape[1]), "width": 8, "half_width": 0.32, "standby_distance": STANDBY_DISTANCE,
             "comfort_distance": COMFORT_DISTANCE, "seed": seed, "samples": samples, "epochs": epochs,
             "test_accuracy": test_acc}
     assert isinstance(model, DirectionCNN)
     save_checkpoint(out, model, meta)
     report = {
         "predictor": "cnn-v1",
-        "command": reproduce_command(samples, seed, epochs, out),
+        "command": reproduce_command(samples, seed, epochs, out, threads),
+        "threads": threads,
         "samples": samples, "seed": seed, "epochs": epochs, "best_epoch": result.best_epoch,
         "split": {"train": len(result.split.train), "val": len(result.split.val), "test": len(te)},
         "test_accuracy": test_acc,
         "val_accuracy": val_acc,
         "rule_v1_test_accuracy": rule_acc,
         "noise_ceiling": ceiling,
+        # No predictor can beat the FMU's own intended sector, so this is the most any can gain over rule-v1.
+        "max_points_above_rule_v1": round(100 * (ceiling - rule_acc), 2),
         "offscript_rate": float(data.offscript.mean()),
         "paper_test_accuracy": 0.784,
         "confusion_matrix": cm.tolist(),
@@ -186,6 +202,7 @@ Reproduce: `{r['command']}`
 | **cnn-v1 test accuracy** | **{r['test_accuracy']:.1%}** |
 | rule-v1, same test set | {r['rule_v1_test_accuracy']:.1%} |
 | FMU's own intended sector (noise ceiling) | {r['noise_ceiling']:.1%} |
+| cnn-v1 above rule-v1 (most possible: ceiling - rule-v1) | {100 * (r['test_accuracy'] - r['rule_v1_test_accuracy']):.1f} points ({r['max_points_above_rule_v1']:.1f}) |
 | off-script stand-by moves | {r['offscript_rate']:.1%} |
 | 000's reported test accuracy | 78.4 % (10 584 images) |
 | inference, one image, 1 thread | {r['inference_ms_per_image']:.3f} ms |
