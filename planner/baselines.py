@@ -6,16 +6,9 @@ import math
 
 import numpy as np
 
+from planner import rules
 from planner.base import PlannerBase
-from planner.domain import Assignment, CellState, Decision, Task, Vec3, available, may_do
-
-
-def _dist(a: Vec3, b: Vec3) -> float:
-    return math.dist(a, b)
-
-
-def _safe_from(task: Task, others: list[tuple[Vec3, float]]) -> bool:
-    return all(_dist(task.position, p) >= r for p, r in others)
+from planner.domain import Assignment, CellState, Decision, Task
 
 
 class GreedyPlanner(PlannerBase):
@@ -25,39 +18,36 @@ class GreedyPlanner(PlannerBase):
 
     "Nearest" is by the time to finish it (travel at the worker's speed plus
     its working time), so a slow cobot does not take a far screw the human
-    would finish first. In parallel mode a worker never picks a task within
-    the human's safety range (001 Eq. 1) of where the other worker is or is
-    going. In sequential mode only the single best (worker, task) pair is
-    dispatched.
+    would finish first. Options are what the rule book admits
+    (``planner.rules.startable``); in parallel mode a worker never picks a
+    task within the human's safety range in force (001 Eq. 1,
+    ``planner.rules.clear_of``) of where the other worker is or is going. In
+    sequential mode only the single best (worker, task) pair is dispatched.
     """
 
     id = "greedy-v1"
 
     def _allowed(self, worker: str, task: Task, state: CellState) -> bool:
-        """``may_do``, and not a task this worker already failed when the other worker may do it instead
-        (a failure the planner observed: e.g. a rusted screw the cobot could not loosen goes to the human)."""
-        cell = self.product.cell
-        if not may_do(worker, task, cell):
-            return False
+        """Not a task this worker already failed when the other worker may do it instead (a failure the
+        planner observed: e.g. a rusted screw the cobot could not loosen goes to the human)."""
         other = "robot" if worker == "human" else "human"
         failed_here = any(f.task == task.id and f.worker == worker for f in state.failures)
-        return not (failed_here and may_do(other, task, cell))
+        return not (failed_here and rules.may_do(other, task, self.product.cell)
+                    and (task.id, other) not in state.blocked)
 
     def _eta(self, worker: str, task: Task, state: CellState) -> float:
         cell = self.product.cell
         speed = cell.hand_speed if worker == "human" else cell.ee_speed
         work = task.human_time if worker == "human" else task.robot_time
-        return _dist(state.workers[worker].position, task.position) / speed + work
+        return math.dist(state.workers[worker].position, task.position) / speed + work
 
     def decide(self, state: CellState) -> Decision:
         product = self.product
-        cell = product.cell
-        pool = [t for t in available(product, state.done, state.remaining)]
         free = state.free_workers()
-        if cell.mode == "sequential":
+        if product.cell.mode == "sequential":
             best = None
             for w in free:
-                for t in pool:
+                for t in rules.startable(product, state, w):
                     if self._allowed(w, t, state):
                         key = (self._eta(w, t, state), w, t.id)
                         if best is None or key < best:
@@ -65,25 +55,19 @@ class GreedyPlanner(PlannerBase):
             if best is None:
                 return Decision(())
             return Decision((Assignment(best[2], best[1]),), cost=best[0])
-        taken: set[str] = set()
         out: list[Assignment] = []
-        # Occupied spots: busy workers' targets, guarded by the human's safety range.
-        guards: list[tuple[Vec3, float]] = []
-        for w, ws in state.workers.items():
-            if ws.busy and ws.task is not None:
-                t = product.task(ws.task)
-                guards.append((t.position, cell.sr2 if (w == "human" and t.rusted) else cell.sr1))
+        # Occupied spots: busy workers' targets and this round's picks (001 Eq. 1 via the rule book).
+        others = rules.occupied(product, state)
         for w in free:
             options = sorted(
-                ((self._eta(w, t, state), t.id, t) for t in pool
-                 if t.id not in taken and self._allowed(w, t, state) and _safe_from(t, guards)),
+                (self._eta(w, t, state), t.id, t) for t in rules.startable(product, state, w, taken=out)
+                if self._allowed(w, t, state) and rules.clear_of(product, w, t, others)
             )
             if not options:
                 continue
             _, tid, task = options[0]
-            taken.add(tid)
             out.append(Assignment(tid, w))  # type: ignore[arg-type]
-            guards.append((task.position, cell.sr2 if (w == "human" and task.rusted) else cell.sr1))
+            others.append((w, task))
         return Decision(tuple(out))
 
 
@@ -98,27 +82,21 @@ class RandomPlanner(PlannerBase):
 
     def decide(self, state: CellState) -> Decision:
         product = self.product
-        cell = product.cell
-        pool = available(product, state.done, state.remaining)
         free = state.free_workers()
-        if cell.mode == "sequential":
-            pairs = [(w, t.id) for w in free for t in pool if may_do(w, t, cell)]
+        if product.cell.mode == "sequential":
+            pairs = [(w, t.id) for w in free for t in rules.startable(product, state, w)]
             if not pairs:
                 return Decision(())
             w, tid = pairs[int(self.rng.integers(len(pairs)))]
             return Decision((Assignment(tid, w),))  # type: ignore[arg-type]
         out: list[Assignment] = []
-        taken: set[str] = set()
-        guards: list[tuple[Vec3, float]] = []
-        for ws in state.workers.values():
-            if ws.busy and ws.task is not None:
-                guards.append((product.task(ws.task).position, cell.sr1))
+        others = rules.occupied(product, state)
         for w in free:
-            options = [t for t in pool if t.id not in taken and may_do(w, t, cell) and _safe_from(t, guards)]
+            options = [t for t in rules.startable(product, state, w, taken=out)
+                       if rules.clear_of(product, w, t, others)]
             if not options:
                 continue
             t = options[int(self.rng.integers(len(options)))]
-            taken.add(t.id)
             out.append(Assignment(t.id, w))  # type: ignore[arg-type]
-            guards.append((t.position, cell.sr1))
+            others.append((w, t))
         return Decision(tuple(out))

@@ -112,60 +112,17 @@ class Product:
         return tuple(t.id for t in self.tasks)
 
 
-def human_may_do(task: Task) -> bool:
-    return not task.hazardous
+# The rules of the cell (abilities, precedence, alternatives, safety range, admission) live in
+# planner/rules.py; these names are looked up there for code written before it existed.
+_RULES = ("human_may_do", "robot_may_do", "may_do", "available", "exclusive", "unreachable", "precedence_met")
 
 
-def robot_may_do(task: Task, cell: CellSpec) -> bool:
-    """001 Sec. 3.1.1: the cobot removes normal screws only (unless relaxed)."""
-    if not task.robot_able:
-        return False
-    if task.rusted and task.kind == "screw" and not cell.cobot_may_remove_rusted:
-        return False
-    return True
+def __getattr__(name: str):
+    if name in _RULES:
+        from planner import rules
 
-
-def may_do(worker: Worker, task: Task, cell: CellSpec) -> bool:
-    return human_may_do(task) if worker == "human" else robot_may_do(task, cell)
-
-
-def available(product: Product, done: frozenset[str], remaining: tuple[str, ...]) -> list[Task]:
-    """Tasks of ``remaining`` whose precedence is met (000 Eq. 7, 002 Eq. 9)."""
-    blocked = unreachable(product, done)
-    return [t for t in (product.task(tid) for tid in remaining) if t.id not in blocked and precedence_met(t, done)]
-
-
-def exclusive(a: Task, b: Task) -> bool:
-    """AND/OR alternatives (002 Eq. 16): doing one rules the other out. Symmetric."""
-    return b.id in a.exclusive_with or a.id in b.exclusive_with
-
-
-def unreachable(product: Product, done: frozenset[str] | set[str]) -> frozenset[str]:
-    """Tasks that can no longer be done once ``done`` is: an alternative of a done task (002 Eq. 16),
-    or blocked because an AND predecessor, or every OR predecessor, is itself unreachable."""
-    if not product.has_alternatives:
-        return frozenset()
-    out = {t.id for t in product.tasks if t.id not in done
-           and any(exclusive(t, product.task(d)) for d in done)}
-    if not out:
-        return frozenset()
-    changed = True
-    while changed:
-        changed = False
-        for t in product.tasks:
-            if t.id in out or t.id in done:
-                continue
-            if any(a in out for a in t.after) or (t.after_any and all(a in out for a in t.after_any)):
-                out.add(t.id)
-                changed = True
-    return frozenset(out)
-
-
-def precedence_met(task: Task, done: frozenset[str] | set[str]) -> bool:
-    """AND precedence ``after`` (000 Eq. 7) and OR precedence ``after_any`` (002 Eq. 9)."""
-    if not all(a in done for a in task.after):
-        return False
-    return not task.after_any or any(a in done for a in task.after_any)
+        return getattr(rules, name)
+    raise AttributeError(f"module 'planner.domain' has no attribute {name!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,6 +157,8 @@ class CellState:
     in_progress: tuple[str, ...] = ()
     # Predicted human stand-by position, filled by the round's predictor.
     predicted_human: Vec3 | None = None
+    # (task, worker) pairings that failed too often: admission refuses them (planner.rules).
+    blocked: frozenset[tuple[str, str]] = frozenset()
 
     def free_workers(self) -> list[Worker]:
         return [w for w in WORKERS if w in self.workers and not self.workers[w].busy]
@@ -245,4 +204,16 @@ class TaskFailed:
     reason: str
 
 
-Event = TaskDone | TaskFailed
+@dataclass(frozen=True, slots=True)
+class TaskBlocked:
+    """A (task, worker) pairing failed ``attempts`` times and will not be admitted again. ``worker`` is None
+    when no worker may do the task any more: it is given up, and with it every task that depends on it."""
+
+    task: str
+    worker: Worker | None
+    t: float
+    attempts: int
+    reason: str
+
+
+Event = TaskDone | TaskFailed | TaskBlocked

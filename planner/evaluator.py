@@ -34,21 +34,19 @@ from typing import Any
 
 import numpy as np
 
+from planner import rules
 from planner.base import Planner
 from planner.domain import (
-    Assignment,
     CellState,
     Failure,
     Product,
+    TaskBlocked,
     TaskDone,
     TaskFailed,
     Vec3,
     WorkerState,
-    exclusive,
-    may_do,
-    precedence_met,
-    unreachable,
 )
+from planner.rules import Violation
 
 
 def dist(a: Vec3, b: Vec3) -> float:
@@ -78,10 +76,14 @@ class EvalResult:
     safety_index: float
     assignments: list[dict[str, Any]]
     rounds: list[dict[str, Any]]
-    violations: list[dict[str, Any]]
+    violations: list[Violation]
     min_separation_m: float = math.inf
     segments: list[Segment] = field(default_factory=list)
     finished: bool = True
+    # "finished", "deadlock" (the planner assigns nothing while the cell is idle, or rounds ran out)
+    # or "blocked" (a task was given up after repeated failures and nothing else is left).
+    end_reason: str = "finished"
+    blocked: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -92,14 +94,13 @@ class EvalResult:
             "safety_index": self.safety_index,
             "min_separation_m": self.min_separation_m,
             "finished": self.finished,
+            "end_reason": self.end_reason,
             "assignments": self.assignments,
             "rounds": self.rounds,
-            "violations": self.violations,
+            "violations": [v.to_json() for v in self.violations],
+            "violation_counts": rules.count_by_kind(self.violations),
+            "blocked": self.blocked,
         }
-
-
-def _violation(kind: str, t: float, task: str | None, worker: str | None, detail: str) -> dict:
-    return {"kind": kind, "t_s": round(t, 6), "task": task, "worker": worker, "detail": detail}
 
 
 def evaluate(
@@ -112,6 +113,7 @@ def evaluate(
     dt: float = 0.05,
     max_rounds: int | None = None,
     record_latency: bool = True,
+    failure_cap: int = rules.DEFAULT_FAILURE_CAP,
 ) -> EvalResult:
     """Run ``planner`` (already ``reset``) over ``product``; see the module docstring."""
     cell = product.cell
@@ -125,7 +127,9 @@ def evaluate(
     failures_seen: list[Failure] = []
     segments: list[Segment] = []
     rounds: list[dict[str, Any]] = []
-    violations: list[dict[str, Any]] = []
+    violations: list[Violation] = []
+    cap = rules.FailureCap(product, failure_cap)
+    end_reason = "finished"
     last_human_task: str | None = None
     t = 0.0
     max_rounds = max_rounds or 20 * len(product.tasks) + 20
@@ -141,9 +145,14 @@ def evaluate(
             done.add(seg.task)
             planner.observe(TaskDone(seg.task, worker, seg.t2))  # type: ignore[arg-type]
         else:
-            remaining.append(seg.task)
             failures_seen.append(Failure(seg.task, worker, seg.outcome, seg.t2))  # type: ignore[arg-type]
             planner.observe(TaskFailed(seg.task, worker, seg.t2, seg.outcome))  # type: ignore[arg-type]
+            pair_blocked, task_blocked = cap.failed(seg.task, worker)
+            if not task_blocked:
+                remaining.append(seg.task)
+            if pair_blocked:
+                planner.observe(TaskBlocked(seg.task, None if task_blocked else worker,  # type: ignore[arg-type]
+                                            seg.t2, cap.cap, seg.outcome))
         if worker == "human":
             last_human_task = seg.task
 
@@ -152,7 +161,7 @@ def evaluate(
         for w in ("human", "robot"):
             if current[w] is not None and free_at[w] <= t + 1e-12:
                 finish(w)
-        if remaining and not any(current.values()) and _nothing_left(product, planner, remaining, done):
+        if remaining and not any(current.values()) and _nothing_left(product, planner, remaining, done, cap):
             break
         if not remaining:
             if any(current.values()):
@@ -167,7 +176,7 @@ def evaluate(
             continue
         n_round += 1
         if n_round > max_rounds:
-            violations.append(_violation("stalled", t, None, None, f"no progress after {max_rounds} rounds"))
+            end_reason = "deadlock"  # no progress after max_rounds rounds
             break
         workers = {
             w: WorkerState(busy=current[w] is not None, position=pos[w] if current[w] is None else current[w].p1,
@@ -183,6 +192,7 @@ def evaluate(
             round=n_round,
             last_human_task=last_human_task,
             in_progress=tuple(s.task for s in current.values() if s is not None),
+            blocked=frozenset(cap.pairs),
         )
         t_wall = time.perf_counter()
         decision = planner.decide(state)
@@ -196,12 +206,8 @@ def evaluate(
             "latency_ms": latency_ms,
             "predicted_human": list(decision.predicted_human) if decision.predicted_human else None,
         })
-        dispatched = _dispatch(product, decision.assignments, free, remaining, done, t, violations,
-                               busy=[s.task for s in current.values() if s is not None])
-        if cell.mode == "sequential" and len(dispatched) > 1:
-            violations.append(_violation("sequential", t, dispatched[1].task, dispatched[1].worker,
-                                         "two tasks dispatched at once in sequential mode; second ignored"))
-            dispatched = dispatched[:1]
+        dispatched, bad = rules.admit(product, state, decision.assignments, blocked=cap.pairs)
+        violations.extend(bad)
         for a in dispatched:
             task = product.task(a.task)
             w = a.worker
@@ -210,10 +216,8 @@ def evaluate(
             t1 = t + dist(start, task.position) / speed[w]
             work = task.human_time if w == "human" else task.robot_time
             outcome = "done"
-            if failures and w == "robot" and task.chance_of_failure is not None:
-                lo, hi = task.chance_of_failure
-                if rng.random() < rng.uniform(lo, hi):
-                    outcome = "failed"
+            if failures and w == "robot" and rules.draw_failure(task, rng)[0]:
+                outcome = "failed"
             seg = Segment(task.id, w, t, t1, t1 + work, start, task.position, outcome)
             segments.append(seg)
             current[w] = seg
@@ -222,13 +226,20 @@ def evaluate(
         if not dispatched:
             busy = [free_at[w] for w in current if current[w] is not None]
             if not busy:
-                violations.append(_violation("stalled", t, None, None, "planner assigned nothing while the cell is idle"))
+                end_reason = "deadlock"  # the planner assigned nothing while the cell is idle
                 break
             t = min(busy)
 
     makespan = max((s.t2 for s in segments), default=0.0)
     s_index, min_sep = _safety(product, segments, makespan, dt)
-    _separation_violations(product, segments, violations)
+    # 001 Sec. 3.2 constraint 1 over the work phases; brief passes while moving are left to the twin's monitor.
+    violations.extend(rules.separation_breaches(product, [(s.task, s.worker, s.t1, s.t2) for s in segments]))
+    finished = (not remaining or _nothing_left(product, planner, remaining, done, cap)) \
+        and all(c is None for c in current.values())
+    if finished and cap.tasks:
+        finished, end_reason = False, "blocked"
+    elif not finished and end_reason == "finished":
+        end_reason = "deadlock"
     assignments = [
         {"task": s.task, "worker": s.worker, "start_s": round(s.t0, 6), "end_s": round(s.t2, 6), "outcome": s.outcome}
         for s in segments
@@ -244,50 +255,18 @@ def evaluate(
         violations=violations,
         min_separation_m=round(min_sep, 6),
         segments=segments,
-        finished=(not remaining or _nothing_left(product, planner, remaining, done))
-        and all(c is None for c in current.values()),
+        finished=finished,
+        end_reason=end_reason,
+        blocked=sorted(rules.blocked_closure(product, cap.tasks, done)),
     )
 
 
-def _nothing_left(product: Product, planner: Planner, remaining: list[str], done: set[str]) -> bool:
-    """Only tasks that can no longer be done (AND/OR alternatives) or that a selective planner
-    declared excluded are left (002: a plan need not do every task)."""
-    left = set(remaining) - unreachable(product, done)
+def _nothing_left(product: Product, planner: Planner, remaining: list[str], done: set[str],
+                  cap: rules.FailureCap) -> bool:
+    """:func:`planner.rules.nothing_left` with the selective planner's exclusions and the blocked tasks."""
     fn = getattr(planner, "excluded_tasks", None)
-    if left and fn is not None:
-        left -= set(fn())
-    return not left
-
-
-def _dispatch(product, assignments, free, remaining, done, t, violations, busy=()) -> list[Assignment]:
-    """Keep the assignments that can start now; every other one is a violation."""
-    ok: list[Assignment] = []
-    used_workers: set[str] = set()
-    for a in assignments:
-        reason = None
-        if a.worker not in free or a.worker in used_workers:
-            reason = "worker is not free"
-        elif a.task not in remaining or any(a.task == b.task for b in ok):
-            reason = "task is not in the pool"
-        else:
-            task = product.task(a.task)
-            taken = [product.task(x) for x in (*done, *busy, *(b.task for b in ok))]
-            clash = next((x.id for x in taken if exclusive(task, x)), None)
-            if clash is not None:
-                reason = f"exclusive with {clash} (002 Eq. 16)"
-            elif not precedence_met(task, done):
-                missing = [p for p in task.after if p not in done] or [" or ".join(task.after_any)]
-                reason = "precedence: " + ",".join(missing) + " not done"
-            elif not may_do(a.worker, task, product.cell):
-                kind = "unsafe" if a.worker == "human" else "ability"
-                violations.append(_violation(kind, t, a.task, a.worker, "task not allowed for this worker"))
-                continue
-        if reason:
-            violations.append(_violation("invalid", t, a.task, a.worker, reason))
-            continue
-        used_workers.add(a.worker)
-        ok.append(a)
-    return ok
+    return rules.nothing_left(product, remaining, done, excluded=fn() if fn is not None else (),
+                              blocked_tasks=cap.tasks)
 
 
 def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) -> np.ndarray:
@@ -312,27 +291,12 @@ def _safety(product: Product, segments: list[Segment], makespan: float, dt: floa
     h = _track(segments, "human", cell.human_start, grid)
     r = _track(segments, "robot", cell.robot_start, grid)
     d = np.linalg.norm(h - r, axis=1)
-    sr = np.full(grid.shape, cell.sr1)
+    sr = np.full(grid.shape, rules.safety_range(cell, None))
     for s in segments:
-        if s.worker == "human" and product.task(s.task).rusted:
-            sr[(grid >= s.t1) & (grid < s.t2)] = cell.sr2
+        if s.worker == "human":  # 001 Eq. (1): the range in force while the human works on the task
+            sr[(grid >= s.t1) & (grid < s.t2)] = rules.safety_range(cell, product.task(s.task))
     s_index = float(np.sum(sr / np.maximum(d, 1e-3)) * dt / makespan)
     return s_index, float(d.min())
-
-
-def _separation_violations(product: Product, segments: list[Segment], violations: list[dict]) -> None:
-    cell = product.cell
-    hs = [s for s in segments if s.worker == "human"]
-    rs = [s for s in segments if s.worker == "robot"]
-    for h in hs:
-        sr = cell.sr2 if product.task(h.task).rusted else cell.sr1
-        for r in rs:
-            if min(h.t2, r.t2) > max(h.t1, r.t1) + 1e-9:
-                d = dist(h.p1, r.p1)
-                if d < sr:
-                    violations.append(_violation(
-                        "separation", max(h.t1, r.t1), h.task, "human",
-                        f"working {d:.3f} m from the robot at {r.task}, safety range {sr:.2f} m"))
 
 
 def run_planner(product: Product, planner_id: str, seed: int = 0, config: Mapping[str, Any] | None = None,

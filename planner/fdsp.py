@@ -81,6 +81,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import rules
 from planner.base import PlannerBase
 from planner.domain import (
     CONTACT_KINDS,
@@ -91,12 +92,8 @@ from planner.domain import (
     Product,
     TaskDone,
     TaskFailed,
-    Vec3,
-    exclusive,
-    human_may_do,
-    robot_may_do,
-    unreachable,
 )
+from planner.rules import exclusive, unreachable
 
 # 003 Table 1: removal relationship -> (contact, feasibility, confidence).
 TABLE1: dict[str, tuple[int, float, float]] = {
@@ -375,11 +372,12 @@ class FDSPPlanner(PlannerBase):
         self.attempts_ep = np.zeros(n, dtype=int)
         self.failures_ep = np.zeros(n, dtype=int)
         self.handed: set[int] = set()
+        self._refused: frozenset[tuple[str, str]] = frozenset()
         rate = self.cfg.get("handover_rate")
         if rate is not None:
             lower = wilson_lower(lrn.failures, lrn.attempts)
             for i, t in enumerate(product.tasks):
-                if lower[i] > float(rate) and human_may_do(t):
+                if lower[i] > float(rate) and rules.may_do("human", t, product.cell):
                     self.handed.add(i)
         seed = int(self.cfg.get("seed", 0))
         self.rng = np.random.default_rng([seed, lrn.run_size])
@@ -475,26 +473,23 @@ class FDSPPlanner(PlannerBase):
                 out[product.index(tid)] = True
         return out
 
-    def _guard(self, worker: str, task_id: str) -> float:
-        """The human's safety range around a busy spot (001 Eq. 1: SR2 while on a rusted screw)."""
-        assert self.product is not None
-        cell = self.product.cell
-        return cell.sr2 if worker == "human" and self.product.task(task_id).rusted else cell.sr1
-
     def _robot_ok(self, i: int) -> bool:
         assert self.product is not None
-        return robot_may_do(self.product.tasks[i], self.product.cell) and i not in self.handed
+        t = self.product.tasks[i]
+        return rules.may_do("robot", t, self.product.cell) and i not in self.handed and (t.id, "robot") not in self._refused
 
     def _human_ok(self, i: int) -> bool:
         assert self.product is not None
         t = self.product.tasks[i]
-        return human_may_do(t) and (i in self.handed or not robot_may_do(t, self.product.cell))
+        robot = rules.may_do("robot", t, self.product.cell) and (t.id, "robot") not in self._refused
+        return rules.may_do("human", t, self.product.cell) and (i in self.handed or not robot)
 
     # --- the contract ------------------------------------------------------------------
 
     def decide(self, state: CellState) -> Decision:
         m, product = self.model, self.product
         assert m is not None and product is not None
+        self._refused = state.blocked  # pairings refused after repeated failures (planner.rules.FailureCap)
         n = len(m.ids)
         done_mask = np.zeros(n, dtype=bool)
         for tid in state.done:
@@ -510,10 +505,7 @@ class FDSPPlanner(PlannerBase):
         if len(rows):
             score, best_d = self._score_rows(rows, free, present, monte_carlo=True)
             order = np.lexsort((rows, score))
-            guards: list[tuple[Vec3, float]] = []
-            for w, ws in state.workers.items():
-                if ws.busy and ws.task is not None:
-                    guards.append((product.task(ws.task).position, self._guard(w, ws.task)))
+            others = rules.occupied(product, state)
             taken: set[int] = set()
             for w in ("robot", "human"):
                 if w not in free_workers:
@@ -525,14 +517,13 @@ class FDSPPlanner(PlannerBase):
                     i = int(rows[k])
                     if i in taken or not ok(i) or any(exclusive(product.tasks[i], product.tasks[j]) for j in taken):
                         continue
-                    pos = product.tasks[i].position
-                    if product.cell.mode == "parallel" and any(math.dist(pos, g) < r for g, r in guards):
+                    if not rules.clear_of(product, w, product.tasks[i], others):  # 001 Eq. (1)
                         continue
                     d = int(best_d[k])
                     out.append(Assignment(m.ids[i], w, m.directions[d]))  # type: ignore[arg-type]
                     self.pending[m.ids[i]] = (i, d, w)
                     taken.add(i)
-                    guards.append((pos, self._guard(w, m.ids[i])))
+                    others.append((w, product.tasks[i]))
                     if not scores:
                         F, U = self.compressed(present)
                         scores = {"summation": float(score[k]), "feasibility": float(F[i, d]),
@@ -579,7 +570,7 @@ class FDSPPlanner(PlannerBase):
             best_d = S.argmin(axis=1)
             score = np.where(cand, S[np.arange(len(S)), best_d] + layer_cost, np.inf)
             i = int(score.argmin())
-            w = "robot" if self._robot_ok(i) or not human_may_do(product.tasks[i]) else "human"
+            w = "robot" if self._robot_ok(i) or not rules.may_do("human", product.tasks[i], product.cell) else "human"
             out.append(Assignment(m.ids[i], w, m.directions[int(best_d[i])]))  # type: ignore[arg-type]
             done[i] = True
             drop = [i]
@@ -643,7 +634,7 @@ class FDSPPlanner(PlannerBase):
         self._bump_confidence(mask)
         after = self.cfg.get("handover_after")
         assert self.product is not None
-        if after and self.fail_count[i] >= int(after) and human_may_do(self.product.tasks[i]):
+        if after and self.fail_count[i] >= int(after) and rules.may_do("human", self.product.tasks[i], self.product.cell):
             self.handed.add(i)
         self._recursion_stopper(i, d, present)
 

@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from planner.domain import Product, Worker, may_do
+from planner.domain import Product, Worker
+from planner.rules import may_do
 
 FORMAT = "hrc-twin-plan/1"
 

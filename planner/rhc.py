@@ -42,6 +42,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from planner import rules
 from planner.base import PlannerBase
 from planner.domain import (
     Assignment,
@@ -50,8 +51,6 @@ from planner.domain import (
     Product,
     Vec3,
     WorkerState,
-    human_may_do,
-    robot_may_do,
 )
 from planner.predictor import PredictorError, make_predictor
 from planner.predictor.base import NonePredictor
@@ -103,7 +102,8 @@ class RHCPlanner(PlannerBase):
         self._P: list[Vec3] = [t.position for t in tasks]
         # 000 Eq. (14)-(15): tau times the worker's effort on the task.
         self._eff = ([cell.tau * t.human_time for t in tasks], [cell.tau * t.robot_time for t in tasks])
-        self._ok = ([human_may_do(t) for t in tasks], [robot_may_do(t, cell) for t in tasks])
+        # The rule book's abilities (000 Eq. 6, 001 Sec. 3.1: hazard, rust, robot_able, working range).
+        self._ok = ([rules.may_do("human", t, cell) for t in tasks], [rules.may_do("robot", t, cell) for t in tasks])
         bits = lambda ids: sum(1 << product.index(a) for a in ids if a in product._index)  # noqa: E731
         self._pred = [bits(t.after) for t in tasks]
         # 002 Eq. (9) OR precedence and Eq. (16) alternatives (symmetric), where a product has them.
@@ -114,8 +114,6 @@ class RHCPlanner(PlannerBase):
                 if self._excl[j] >> i & 1:
                     self._excl[i] |= 1 << j
         self._simple = not any(self._pred_any) and not any(self._excl)
-        self._rusted = [t.rusted for t in tasks]
-        self._sr1, self._sr2 = cell.sr1, cell.sr2
         self._full = (1 << n) - 1
         # Positions by index: 0..n-1 are the tasks; stand-by and current positions are appended.
         self._pos: list[Vec3] = []
@@ -126,6 +124,7 @@ class RHCPlanner(PlannerBase):
             self._add_position(p, force_new=True)
         self._hpred: dict[tuple[int, int, int], int] = {}
         self._state_t = 0.0
+        self._blocked: set[tuple[int, int]] = set()
         self.nodes = 0
 
     # --- precomputation -----------------------------------------------------------------
@@ -279,7 +278,7 @@ class RHCPlanner(PlannerBase):
             nd = done_plan | 1 << i
             for w in workers:
                 c = self._cost[w][h if w == HUMAN else r][i]
-                if c == INF or not self._safe(w, i, busy):
+                if c == INF or (i, w) in self._blocked or not self._safe(w, i, busy):
                     continue
                 nh, nr = (self._after_human(i, done_plan, r), r) if w == HUMAN else (h, i)
                 if k > 1 and nd != self._full:
@@ -304,15 +303,10 @@ class RHCPlanner(PlannerBase):
         return best[0], steps, best[4]
 
     def _safe(self, w: int, i: int, busy: list[_Busy]) -> bool:
-        """001 Eq. (1): the human's safety range between the new task and a busy worker's task."""
-        for b in busy:
-            if b.worker == w:
-                continue
-            human_task = i if w == HUMAN else b.task
-            sr = self._sr2 if self._rusted[human_task] else self._sr1
-            if math.dist(self._P[i], self._P[b.task]) < sr:
-                return False
-        return True
+        """001 Eq. (1): the human's safety range in force between the new task and a busy worker's task."""
+        tasks = self.product.tasks
+        return rules.clear_of(self.product, _WORKER_NAMES[w], tasks[i],
+                              [(_WORKER_NAMES[b.worker], tasks[b.task]) for b in busy])
 
     # --- the planner contract -----------------------------------------------------------
 
@@ -320,6 +314,8 @@ class RHCPlanner(PlannerBase):
         product = self.product
         self._state_t = state.t
         self.nodes = 0
+        # Pairings the cell refuses after repeated failures (planner.rules.FailureCap): never a first step.
+        self._blocked = {(product.index(t), _WORKER_NAMES.index(w)) for t, w in state.blocked if t in product._index}
         sequential = product.cell.mode == "sequential"
         done_now = self._mask(state.done)
         rem = self._mask(state.remaining)

@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import rules
 from planner.base import NotApplicable, PlannerBase
 from planner.domain import (
     Assignment,
@@ -69,9 +70,6 @@ from planner.domain import (
     Product,
     Task,
     Vec3,
-    available,
-    human_may_do,
-    robot_may_do,
 )
 
 # 001 Table 9, solution n.1 (the smallest T of the paper's front): the default weights.
@@ -146,17 +144,6 @@ def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         if abs(w.sum() - 1.0) > 1e-6:
             raise ValueError(f"weights.{name}: must sum to 1 (001 Eq. 8/11), got {w.sum():.6f}")
     return w_h, w_c
-
-
-def in_working_range(task: Task, cell: CellSpec) -> bool:
-    """001 Fig. 1: the cobot reaches an annulus around its base (radius in the table plane)."""
-    r = math.hypot(task.position[0] - cell.robot_base[0], task.position[1] - cell.robot_base[1])
-    lo, hi = cell.working_range
-    return lo - 1e-9 <= r <= hi + 1e-9
-
-
-def cobot_can(task: Task, cell: CellSpec) -> bool:
-    return robot_may_do(task, cell) and in_working_range(task, cell)
 
 
 def _minmax(x: np.ndarray) -> np.ndarray:
@@ -238,7 +225,8 @@ def build_geometry(
     pen2 = np.minimum(s_c, 0.0)                                       # 001 Eq. (7)
     penalty = 0.5 * pen1[:, None] + 0.5 * pen2[None, :]               # 001 Eq. (8), last term
     if separation:
-        sr = np.where((H[:, 7] > 0) & works_h, cell.sr2, cell.sr1)   # 001 Eq. (1)
+        # 001 Eq. (1): the range in force for the task the human works on or heads to (the rule book's).
+        sr = np.array([rules.safety_range(cell, a if a.works else None) for a in human])
         ok = ~(works_h[:, None] & works_c[None, :]) | (d > sr[:, None])  # 001 Sec. 3.2 constraint 1
     else:
         ok = np.ones(d.shape, dtype=bool)
@@ -335,8 +323,8 @@ class StackelbergPlanner(PlannerBase):
             self._cache_product = product  # keeps id(product) from being reused while cached
         self.rep_radius = rep_radius
         cell = product.cell
-        self._cobot_ok = {t.id: cobot_can(t, cell) for t in product.tasks}
-        self._human_ok = {t.id: human_may_do(t) for t in product.tasks}
+        self._cobot_ok = {t.id: rules.may_do("robot", t, cell) for t in product.tasks}
+        self._human_ok = {t.id: rules.may_do("human", t, cell) for t in product.tasks}
         nobody = [t.id for t in product.tasks if not self._cobot_ok[t.id] and not self._human_ok[t.id]]
         if nobody:
             raise NotApplicable(f"tasks {', '.join(nobody)} are hazardous for the human and outside the "
@@ -388,7 +376,7 @@ class StackelbergPlanner(PlannerBase):
         return out
 
     def _key(self, state: CellState) -> tuple:
-        parts: list[Any] = [state.done, state.remaining]
+        parts: list[Any] = [state.done, state.remaining, state.blocked]
         for w in ("human", "robot"):
             ws = state.workers[w]
             moving = False
@@ -416,14 +404,15 @@ class StackelbergPlanner(PlannerBase):
         return self.geometry(state).game(self.w_h, self.w_c, allow_idle=self.give_up or not both_free)
 
     def _build_geometry(self, state: CellState) -> Geometry:
-        pool = available(self.product, state.done, state.remaining)
+        pool = rules.available_now(self.product, state)
+        pool = {w: [t for t in pool if (t.id, w) not in state.blocked] for w in ("human", "robot")}
         acts = {}
         for w, other in (("human", "robot"), ("robot", "human")):
             if state.workers[w].busy:
                 acts[w] = [self._busy_action(w, state)]
             else:
-                reserved = None if state.workers[other].busy else self._engaged(other, state, pool)
-                acts[w] = self._free_actions(w, state, pool, reserved)
+                reserved = None if state.workers[other].busy else self._engaged(other, state, pool[other])
+                acts[w] = self._free_actions(w, state, pool[w], reserved)
         return build_geometry(acts["human"], acts["robot"], self.product.cell,
                               sequential=self.product.cell.mode == "sequential", separation=self.separation)
 

@@ -125,11 +125,41 @@ class ProtectiveStop(Record):
 
 @dataclass(frozen=True)
 class SafetyViolation(Record):
+    """A broken rule of the cell: ``rule`` is a ``planner.rules.ViolationKind`` value (``hazardous_to_human``,
+    ``precedence``, ``ssm``...), with the task and worker it concerns; ``detail`` is for people only."""
+
     kind: ClassVar[str] = "violation"
     level: ClassVar[int] = 4
     rule: str
     detail: str
     separation_m: float | None = None
+    task: str | None = None
+    worker: str | None = None
+
+
+@dataclass(frozen=True)
+class TaskBlocked(Record):
+    """A (task, worker) pairing failed ``attempts`` times and is not admitted again; ``worker`` None: the task
+    is given up (no worker may do it any more), with every task that depends on it."""
+
+    kind: ClassVar[str] = "task_blocked"
+    level: ClassVar[int] = 3
+    task: str
+    worker: str | None
+    attempts: int
+    reason: str
+
+
+@dataclass(frozen=True)
+class Deadlock(Record):
+    """The watchdog found no progress it could resolve: who blocks whom, why, and since when."""
+
+    kind: ClassVar[str] = "deadlock"
+    level: ClassVar[int] = 4
+    blocker: str
+    blocked: str
+    reason: str
+    since_s: float
 
 
 @dataclass(frozen=True)

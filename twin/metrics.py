@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from planner.rules import count_by_kind
+
 
 @dataclass
 class RunMetrics:
@@ -56,6 +58,7 @@ class RunMetrics:
             "assignments": self.assignments,
             "rounds": self.rounds,
             "violations": self.violations,
+            "violation_counts": count_by_kind(self.violations),
             "min_separation_m": round(self.min_separation, 6) if math.isfinite(self.min_separation) else None,
             "protective_stops": protective_stops,
             "time_in_stop_s": round(time_in_stop_s, 6),

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import rules
 from planner.domain import (
     Assignment,
     CellState,
@@ -51,14 +52,14 @@ from planner.domain import (
     Product,
     Task,
     WorkerState,
-    available,
-    may_do,
-    unreachable,
 )
+from planner.domain import TaskBlocked as PlannerTaskBlocked
 from planner.domain import TaskDone as PlannerTaskDone
 from planner.domain import TaskFailed as PlannerTaskFailed
 from planner.registry import make as make_planner
+from planner.rules import Violation, ViolationKind
 from twin import events as ev
+from twin import watchdog as wd
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig
 from twin.scenario import Scenario
@@ -85,6 +86,10 @@ class TwinConfig:
     realtime: bool | None = None
     handover_after: int | None = None  # hand a task the robot keeps failing to the human
     ssm: SSMConfig = field(default_factory=SSMConfig)
+    # Liveness (twin.watchdog): simulated seconds without progress before a stall is handled, and the
+    # failures of one (task, worker) pairing after which it is blocked (planner.rules.FailureCap).
+    watchdog_s: float = wd.DEFAULT_TIMEOUT_S
+    failure_cap: int = rules.DEFAULT_FAILURE_CAP
 
 
 class TwinError(Exception):
@@ -227,7 +232,16 @@ class Twin:
         self.makespan = 0.0
         self._tasks_done_seen = 0
         self._need_round = True
-        self._aside_for: str | None = None
+        self._aside_for: tuple[str, int] | None = None
+        self._aside_attempt = 0
+        self.cap = rules.FailureCap(product, self.cfg.failure_cap)
+        self.watchdog = wd.ProgressWatchdog(self.cfg.watchdog_s)
+        self.ladder = wd.StallLadder()
+        self._task_event = False
+        self._stop_reason: str | None = None
+        self._stall_excluded: set[tuple[str, str]] = set()
+        self._last_refused: list[Violation] = []
+        self._last_stop_distance = 0.0
         max_steps = int(round(self.cfg.max_sim_time / h))
         self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
                                       self.cfg.seed, h, product.cell.mode))
@@ -247,27 +261,25 @@ class Twin:
                     time.sleep(ahead)
             if not any(self.active.values()) and self._nothing_left():
                 self.makespan = t
-                return "finished"
+                return "blocked" if self.cap.tasks else "finished"
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
             if self._need_round and self._free_workers() and self.remaining:
                 self._round(t)
             self._step(n)
             n += 1
+            if self._stop_reason is not None:
+                return self._stop_reason
             if progress is not None and n >= next_progress:
                 progress(n * h, estimate)
                 next_progress = n + int(round(1.0 / h))
 
     def _nothing_left(self) -> bool:
-        """No task left that may still be done: AND/OR alternatives ruled out (002 Eq. 16) or excluded
-        by a selective planner's plan, as in the kinematic evaluator."""
-        if not self.remaining:
-            return True
-        left = set(self.remaining) - unreachable(self.product, self.done)
+        """No task left that may still be done (planner.rules.nothing_left), as in the kinematic evaluator."""
         fn = getattr(self.planner, "excluded_tasks", None)
-        if left and fn is not None:
-            left -= set(fn())
-        return not left
+        return rules.nothing_left(self.product, self.remaining, self.done,
+                                  excluded=fn() if (fn is not None and self.remaining) else (),
+                                  blocked_tasks=self.cap.tasks)
 
     def _free_workers(self) -> list[str]:
         free = [w for w in ("human", "robot") if self.active[w] is None]
@@ -286,6 +298,7 @@ class Twin:
             t=t, done=frozenset(self.done), remaining=tuple(self.remaining), workers=workers,
             failures=tuple(self.failures), round=self.round, last_human_task=self.last_human_task,
             in_progress=tuple(a.task.id for a in self.active.values() if a is not None),
+            blocked=frozenset(self.cap.pairs | self._stall_excluded),
         )
 
     def _round(self, t: float) -> None:
@@ -298,9 +311,10 @@ class Twin:
         wall = time.perf_counter()
         decision = self.planner.decide(state)
         latency_ms = (time.perf_counter() - wall) * 1e3
-        assignments = self._admissible(decision.assignments, free, t)
-        if self.product.cell.mode == "sequential":
-            assignments = assignments[:1]
+        assignments, refused = rules.admit(self.product, state, decision.assignments, blocked=state.blocked)
+        for v in refused:
+            self._violation(v)
+        self._last_refused = refused
         predicted = None
         predicted_dir = None
         human_task = next((a.task for a in assignments if a.worker == "human"), None)
@@ -330,32 +344,18 @@ class Twin:
         # Until something changes (a task ends) there is nothing new to decide.
         self._need_round = False
 
-    def _admissible(self, assignments, free: list[str], t: float) -> list[Assignment]:
-        ok: list[Assignment] = []
-        avail = {task.id for task in available(self.product, frozenset(self.done), tuple(self.remaining))}
-        for a in assignments:
-            task = self.product.task(a.task) if a.task in self.product.ids else None
-            problem = None
-            if task is None or a.task not in avail or any(b.task == a.task for b in ok):
-                problem = "task not available"
-            elif a.worker not in free or any(b.worker == a.worker for b in ok):
-                problem = "worker not free"
-            elif not may_do(a.worker, task, self.product.cell):
-                problem = "hazardous task for the human" if a.worker == "human" else "task the cobot may not do"
-                self.metrics.unsafe_assignments += 1
-            if problem:
-                v = {"kind": "invalid" if "available" in problem or "free" in problem else "unsafe",
-                     "t_s": round(t, 6), "task": a.task, "worker": a.worker, "detail": problem}
-                self.metrics.violations.append(v)
-                self._emit(t, ev.SafetyViolation("planner", f"{a.task}->{a.worker}: {problem}"))
-                continue
-            ok.append(a)
-        return ok
+    def _violation(self, v: Violation, separation: float | None = None) -> None:
+        """One typed violation into the summary and the event stream (planner.rules.Violation)."""
+        self.metrics.violations.append(v.to_json())
+        if v.kind in UNSAFE_ASSIGNMENT_KINDS:
+            self.metrics.unsafe_assignments += 1
+        self._emit(v.t, ev.SafetyViolation(v.kind.value, v.detail, separation, v.task, v.worker))
 
     def _dispatch(self, a: Assignment, t: float, predicted, predicted_dir) -> None:
         task = self.product.task(a.task)
         self.remaining.remove(task.id)
         self.active[a.worker] = _Active(task, a.worker, t, self.round)
+        self._task_event = True
         self.task_state[task.id] = "active"
         self._emit(t, ev.TaskStarted(task.id, a.worker, self.round))
         if a.worker == "human":
@@ -401,10 +401,10 @@ class Twin:
         self.override = status.override
         if status.stop_started or status.stop_ended:
             self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
+        self._last_stop_distance = status.stop_distance
         for v in status.violations:
-            self.metrics.violations.append({"kind": "ssm", "t_s": round(t1, 6), "task": None, "worker": "robot",
-                                            "detail": v})
-            self._emit(t1, ev.SafetyViolation("ssm", v, sep))
+            robot_task = self.active["robot"].task.id if self.active["robot"] is not None else None
+            self._violation(Violation(ViolationKind.SSM, t1, robot_task, "robot", v), sep)
         idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
         self.metrics.step(sep, hout.safety_range, idle, moved)
         self._clear_the_way(hout)
@@ -434,35 +434,82 @@ class Twin:
                                        "stopped": status.stopped})
             if (n + 1) % self.cfg.human_every == 0:
                 self.recorder.human(t1, self.human.outputs_dict(hout))
+        # 8. liveness (twin.watchdog)
+        if self.watchdog.step(t1, hand, tuple(float(x) for x in tcp), self._task_event):
+            self._on_stall(t1, sep, status)
+        elif self._task_event:
+            self.ladder.clear()
+            self._stall_excluded.clear()
+        self._task_event = False
 
-    def _clear_the_way(self, hout) -> None:
-        """An idle operator standing where the robot must work steps aside (FMU command 3).
+    def _clear_the_way(self, hout, *, attempt: int | None = None) -> bool:
+        """An idle operator standing in the robot's way steps aside (FMU command 3).
 
         The SSM monitor would otherwise hold the robot for as long as the operator
         rests there -- forever, on a product as small as the HDD where every
-        stand-by point lies within the safety range of some task. The operator
-        steps radially away from the robot's task point until the robot can pass
-        at full speed: the larger safety range plus the monitor's margins.
+        stand-by point lies within the safety range of some task. The way is the
+        whole path from the tool's *actual* position to its task point; the
+        operator goes to a point clear of it by the stop distance in force plus
+        the monitor's margins (twin.watchdog.aside_point). ``attempt`` (from the
+        watchdog, after a stall) asks for another direction. True when sent.
         """
         a = self.active["robot"]
-        if a is None or self.active["human"] is not None or self._aside_for == a.task.id:
-            return
+        if a is None or self.active["human"] is not None:
+            return False
+        if attempt is None and self._aside_for is not None and self._aside_for[0] == a.task.id:
+            return False
         p = a.task.position
+        tool = tuple(float(x) for x in self.cell.tcp_position())
         c = self.monitor.config
-        clear = self.product.cell.sr2 + c.uncertainty + c.resume_margin + c.slow_band / 2
-        if math.dist(self.hand, p) >= clear:
-            return
-        dx, dy = self.hand[0] - p[0], self.hand[1] - p[1]
-        norm = math.hypot(dx, dy)
-        if norm < 1e-6:  # straight above the task: step toward where the operator came from
-            hs = self.product.cell.human_start
-            dx, dy = hs[0] - p[0], hs[1] - p[1]
-            norm = math.hypot(dx, dy) or 1.0
-        aside = (p[0] + clear * 1.05 * dx / norm, p[1] + clear * 1.05 * dy / norm, max(self.hand[2], p[2]))
+        clear = max(self.product.cell.sr2 + c.uncertainty, self._last_stop_distance) + c.resume_margin + c.slow_band / 2
+        if attempt is None and wd.distance_to_segment(self.hand, tool, p) >= clear:
+            return False
+        k = self._aside_attempt if attempt is None else attempt
+        aside = wd.aside_point(self.hand, tool, p, clear * 1.05, k, fallback=self.product.cell.human_start)
+        if aside is None:
+            return False
         self.human.set_inputs(target_x=aside[0], target_y=aside[1], target_z=aside[2], command=3)
-        self._aside_for = a.task.id
+        self._aside_for = (a.task.id, k)
         self._emit(_clock(self.metrics.steps, self.h), ev.Message(
-            f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot"))
+            f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot "
+            f"(tool at ({tool[0]:.3f}, {tool[1]:.3f}), clearance {clear:.3f} m)"))
+        return True
+
+    def _on_stall(self, t: float, sep: float, status) -> None:
+        """The watchdog saw no progress: step aside, then re-plan without the stalled pairing, then end."""
+        robot, human = self.active["robot"], self.active["human"]
+        can_aside = robot is not None and human is None
+        free = self._free_workers()
+        can_replan = bool(free) and bool(self.remaining)
+        action = self.ladder.next_action(can_aside, can_replan)
+        self.watchdog.reset(t, self.hand, tuple(float(x) for x in self.cell.tcp_position()))
+        if action == "aside":
+            self._aside_attempt += 1
+            if self._clear_the_way(self.human.outputs(), attempt=self._aside_attempt):
+                return
+            action = self.ladder.next_action(False, can_replan)
+        if action == "replan":
+            excluded = {(v.task, v.worker) for v in self._last_refused if v.task and v.worker}
+            self._stall_excluded |= excluded
+            self._need_round = True
+            without = " without " + ", ".join(f"{a}->{b}" for a, b in sorted(excluded)) if excluded else ""
+            self._emit(t, ev.Message(f"no progress for {self.watchdog.timeout_s:.0f} s: re-plan{without}"))
+            return
+        blocker, blocked, why = self._who_blocks(sep, status)
+        self._emit(t, ev.Deadlock(blocker, blocked, why, round(t - self.watchdog.timeout_s, 6)))
+        self.deadlock = {"blocker": blocker, "blocked": blocked, "reason": why}
+        self._stop_reason = "deadlock"
+
+    def _who_blocks(self, sep: float, status) -> tuple[str, str, str]:
+        robot, human = self.active["robot"], self.active["human"]
+        if robot is not None and status.stopped:
+            who = "human" if human is None else f"human (on {human.task.id})"
+            return who, f"robot (on {robot.task.id})", (
+                f"protective stop: the hand is {sep:.3f} m from the tool, stop distance {status.stop_distance:.3f} m")
+        left = sorted(set(self.remaining) - set(rules.blocked_closure(self.product, self.cap.tasks, self.done)))
+        refused = "; ".join(f"{v.task}->{v.worker}: {v.kind.value}" for v in self._last_refused)
+        return "planner " + self.cfg.planner, ", ".join(self._free_workers()) or "cell", (
+            f"no admissible assignment for tasks {', '.join(left)}" + (f" (refused: {refused})" if refused else ""))
 
     def _end_task(self, worker: str, t: float, outcome: str, detail: dict[str, Any]) -> None:
         a = self.active[worker]
@@ -470,6 +517,7 @@ class Twin:
             return
         self.active[worker] = None
         self._need_round = True
+        self._task_event = True
         tid = a.task.id
         entry = {"task": tid, "worker": worker, "start_s": round(a.start_s, 6), "end_s": round(t, 6),
                  "outcome": "done" if outcome == "done" else "failed"}
@@ -485,13 +533,21 @@ class Twin:
             self._emit(t, ev.TaskFinished(tid, worker, a.start_s, detail))
             self.planner.observe(PlannerTaskDone(tid, worker, t))  # type: ignore[arg-type]
         else:
-            self.remaining.append(tid)
             self.task_state[tid] = "failed"
             self.fail_count[tid] = self.fail_count.get(tid, 0) + 1
             self.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))  # type: ignore[arg-type]
             reason = str(detail.get("reason", outcome))
             self._emit(t, ev.TaskFailed(tid, worker, a.start_s, reason, detail))
             self.planner.observe(PlannerTaskFailed(tid, worker, t, reason))  # type: ignore[arg-type]
+            pair_blocked, task_blocked = self.cap.failed(tid, worker)
+            if task_blocked:
+                self.task_state[tid] = "blocked"
+            else:
+                self.remaining.append(tid)
+            if pair_blocked:
+                who = None if task_blocked else worker
+                self._emit(t, ev.TaskBlocked(tid, who, self.cap.cap, reason))
+                self.planner.observe(PlannerTaskBlocked(tid, who, t, self.cap.cap, reason))  # type: ignore[arg-type]
 
     def _standby_reached(self, t: float, hout) -> None:
         p = self.pending_standby
@@ -608,7 +664,10 @@ class Twin:
             time_in_stop_s=self.monitor.time_in_stop_steps * self.h, wall_s=wall, interrupted=interrupted,
             finished=reason == "finished", reason=reason,
             extra={"run_id": self.run_id, "mode": self.product.cell.mode, "setup_s": round(self.setup_s, 6),
-                   "can_stats": dict(getattr(self.driver, "stats", {}) or {})},
+                   "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
+                   "blocked": sorted(rules.blocked_closure(self.product, self.cap.tasks, self.done))
+                   if hasattr(self, "cap") else [],
+                   "deadlock": getattr(self, "deadlock", None)},
         )
         try:
             if self.recorder is not None:
@@ -634,6 +693,11 @@ class Twin:
                 tmp.replace(self.out_dir / "summary.json")
         self._summary = summary
         return summary
+
+
+# Violations counted as unsafe assignments in the summary: a task given to a worker that may never do it.
+UNSAFE_ASSIGNMENT_KINDS = frozenset({ViolationKind.HAZARDOUS_TO_HUMAN, ViolationKind.RUSTED_TO_ROBOT,
+                                     ViolationKind.ABILITY, ViolationKind.OUT_OF_RANGE})
 
 
 def _clock(n: int, h: float) -> float:

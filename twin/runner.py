@@ -93,6 +93,16 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
         import typer
 
         raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
+    if not summary["finished"]:
+        import sys
+
+        import typer
+
+        # Deadlock, blocked tasks or the time limit: exit 3 with one line, the logs stay closed and readable.
+        n = len(sc.product.tasks)
+        print(f"twin: {out_dir}: run ended unfinished: {summary['end_reason']} "
+              f"({summary['tasks_done']} of {n} tasks done)", file=sys.stderr)
+        raise typer.Exit(3)
     return summary
 
 

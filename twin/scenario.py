@@ -18,7 +18,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from planner.domain import CONTACT_KINDS, CellSpec, Product, Task, robot_may_do
+from planner.domain import CONTACT_KINDS, CellSpec, Product, Task
+from planner.rules import robot_may_do
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 DIRECTIONS = ("x+", "x-", "y+", "y-", "z+", "z-")

@@ -8,9 +8,9 @@ torque limit on a rusted screw (001 Sec. 3.1.1). The driver is stepped by the
 orchestrator's clock, not here.
 
 ``PartRemoval`` removes a part: the task's ``robot_time`` elapses, then the
-hidden truth of 003 Sec. 4.4 decides: the attempt fails with a probability
-drawn uniformly from the task's ``chance_of_failure`` range (none: always
-succeeds). The draw comes from the orchestrator's seeded generator.
+hidden truth of 003 Sec. 4.4 decides (``planner.rules.draw_failure``, the
+same draw as the kinematic evaluator's). The draw comes from the
+orchestrator's seeded generator.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.domain import Task
+from planner.rules import draw_failure
 from twin.cell.task_executor import Outcome
 
 # Loosening speed; the number of turns follows from the task's robot_time so the tool
@@ -39,10 +40,8 @@ class ScrewdriverAction:
         self.turns = float(np.clip(task.robot_time * SPEED_RPM / 60.0, MIN_TURNS, MAX_TURNS))
         self.handle = None
         self.seized = False
-        if task.chance_of_failure is not None and rng is not None:
-            lo, hi = task.chance_of_failure
-            p = float(rng.uniform(lo, hi))
-            self.seized = bool(rng.random() < p)
+        if rng is not None:
+            self.seized = draw_failure(task, rng)[0]  # 003 Sec. 4.4, the rule book's draw
 
     def start(self, task: Task, t: float) -> None:
         if self.emulator is not None:
@@ -71,10 +70,7 @@ class PartRemoval:
 
     def start(self, task: Task, t: float) -> None:
         self.end = t + task.robot_time
-        if task.chance_of_failure is not None:
-            lo, hi = task.chance_of_failure
-            self.p = float(self.rng.uniform(lo, hi))
-            self.fail = bool(self.rng.random() < self.p)
+        self.fail, self.p = draw_failure(task, self.rng)  # 003 Sec. 4.4, the rule book's draw
 
     def step(self, t: float) -> Outcome | None:
         if self.end is None or t < self.end - 1e-9:

@@ -43,7 +43,8 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
-from planner.domain import Product, Task, Worker, may_do
+from planner import rules
+from planner.domain import Product, Task, Worker
 
 # 002 Table I: disassembly complexity criteria and their level values.
 COMPLEXITY_LEVELS: dict[str, dict[str, float]] = {
@@ -265,22 +266,14 @@ def build(product: Product, *, done: Iterable[str] = (), selective: bool = False
             excl_ids.setdefault(e, set()).add(t.id)
     has_alt = any(excl_ids.values())
     # Open tasks: not done, not exclusive with a done task, and not blocked by an excluded predecessor.
-    open_ids = [t.id for t in product.tasks if t.id not in done and not (excl_ids[t.id] & done)]
-    changed = True
-    while changed:
-        changed = False
-        keep = set(open_ids) | done
-        for tid in list(open_ids):
-            t = by_id[tid]
-            if any(p not in keep for p in t.after) or (t.after_any and not any(p in keep for p in t.after_any)):
-                open_ids.remove(tid)
-                changed = True
+    gone = rules.unreachable(product, done)
+    open_ids = [t.id for t in product.tasks if t.id not in done and t.id not in gone]
     index = {tid: j for j, tid in enumerate(open_ids)}
     tasks = [by_id[tid] for tid in open_ids]
     cs = [complexity(t) for t in tasks]
     c_r, c_h = [], []
     for t, c in zip(tasks, cs, strict=True):
-        r_ok, h_ok = may_do("robot", t, cell), may_do("human", t, cell)
+        r_ok, h_ok = rules.may_do("robot", t, cell), rules.may_do("human", t, cell)
         if r_ok and h_ok and (t.id, "robot") in banned:
             r_ok = False
         elif r_ok and h_ok and (t.id, "human") in banned:
@@ -306,12 +299,6 @@ def build(product: Product, *, done: Iterable[str] = (), selective: bool = False
         has_alternatives=has_alt,
         complexity=tuple(cs),
     )
-
-
-def ready(task: Task, done: Iterable[str]) -> bool:
-    """AND and OR precedence of ``task`` satisfied by ``done`` (000 Eq. 7, 002 Eq. 9)."""
-    done = set(done)
-    return all(a in done for a in task.after) and (not task.after_any or any(a in done for a in task.after_any))
 
 
 def excluded_ids(product: Product, done: Iterable[str]) -> set[str]:

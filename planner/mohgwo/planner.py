@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from planner import rules
 from planner.base import PlannerBase
 from planner.domain import (
     Assignment,
@@ -13,14 +13,13 @@ from planner.domain import (
     Decision,
     Event,
     Product,
+    TaskBlocked,
     TaskDone,
     TaskFailed,
-    Vec3,
     Worker,
-    may_do,
 )
 from planner.mohgwo.front import Front, solve
-from planner.mohgwo.model import ModelError, check_ratings, ready
+from planner.mohgwo.model import ModelError, check_ratings
 from planner.mohgwo.pick import pick
 
 
@@ -83,6 +82,8 @@ class PlanFollower(PlannerBase):
         elif isinstance(event, TaskFailed):
             self._banned.add((event.task, event.worker))
             self._replan = True
+        elif isinstance(event, TaskBlocked):
+            self._replan = True
 
     def decide(self, state: CellState) -> Decision:
         if self._replan:
@@ -109,30 +110,25 @@ class PlanFollower(PlannerBase):
             return Decision((), note="complete" + (": excluded " + ",".join(excluded) if excluded else ""),
                             scores=scores)
         free = set(state.free_workers())
-        done = set(state.done)
         out: list[Assignment] = []
         if cell.mode == "sequential":
             tid, w = left[0]
-            if w in free and ready(product.task(tid), done) and may_do(w, product.task(tid), cell):
+            if w in free and rules.may_start(product, state, w, product.task(tid)):
                 out.append(Assignment(tid, w))
         else:
-            guards: list[tuple[Vec3, float]] = []
-            for w, ws in state.workers.items():
-                if ws.busy and ws.task is not None:
-                    t = product.task(ws.task)
-                    guards.append((t.position, cell.sr2 if (w == "human" and t.rusted) else cell.sr1))
+            others = rules.occupied(product, state)
             settled: set[str] = set()
             for tid, w in left:
                 if w not in free or w in settled:
                     continue
                 settled.add(w)
                 task = product.task(tid)
-                if not ready(task, done) or not may_do(w, task, cell):
+                if not rules.may_start(product, state, w, task, taken=out):
                     continue
-                if any(math.dist(task.position, p) < r for p, r in guards):
+                if not rules.clear_of(product, w, task, others):  # 001 Eq. (1)
                     continue
                 out.append(Assignment(tid, w))
-                guards.append((task.position, cell.sr2 if (w == "human" and task.rusted) else cell.sr1))
+                others.append((w, task))
         started = {a.task for a in out}
         preview = tuple(Assignment(t, w) for t, w in left if t not in started)
         return Decision(tuple(out), preview=preview, scores=scores,

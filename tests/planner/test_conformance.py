@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 
 from planner.base import NotApplicable
-from planner.domain import exclusive, may_do, unreachable
+from planner.rules import RULE_KINDS, exclusive, may_do, unreachable
 from planner.evaluator import evaluate
 from planner.registry import available_planners, load_class
 from twin.scenario import load, shipped_names
@@ -45,11 +45,8 @@ def _excluded(planner, product, res) -> set[str]:
 def test_conformance(planner_id: str, scenario: str) -> None:
     product, planner, res = _run(planner_id, scenario, SEEDS[0])
     excluded = _excluded(planner, product, res)
-    kinds = [v["kind"] for v in res.violations]
-    assert "unsafe" not in kinds, res.violations
-    assert "ability" not in kinds, res.violations
-    assert "invalid" not in kinds, res.violations
-    assert "stalled" not in kinds, res.violations
+    assert not [v for v in res.violations if v.kind in RULE_KINDS], res.violations
+    assert res.end_reason == "finished", res.end_reason
     done_order = [a["task"] for a in res.assignments if a["outcome"] == "done"]
     # Finishes: every task done exactly once, except alternatives the planner excluded.
     assert len(done_order) == len(set(done_order))
@@ -78,5 +75,5 @@ def test_conformance(planner_id: str, scenario: str) -> None:
 @pytest.mark.parametrize("planner_id", available_planners())
 def test_other_seed_also_conforms(planner_id: str) -> None:
     product, planner, res = _run(planner_id, "hdd", SEEDS[1])
-    assert not [v for v in res.violations if v["kind"] in ("unsafe", "ability", "invalid", "stalled")]
+    assert not [v for v in res.violations if v.kind in RULE_KINDS] and res.end_reason == "finished"
     assert {a["task"] for a in res.assignments if a["outcome"] == "done"} | _excluded(planner, product, res) == set(product.ids)

@@ -83,7 +83,7 @@ def test_rusted_screw_uses_sr2() -> None:
 def test_forbidden_assignments_are_violations() -> None:
     p = _two_task_product(hazardous=True)
     res = evaluate(p, Scripted([("a", "human"), ("b", "robot")]), record_latency=False)
-    assert any(v["kind"] == "unsafe" and v["task"] == "a" for v in res.violations)
+    assert any(v.kind == "hazardous_to_human" and v.task == "a" for v in res.violations)
 
 
 def test_separation_violation_when_working_close() -> None:
@@ -93,7 +93,7 @@ def test_separation_violation_when_working_close() -> None:
         Task("b", "b", "screw", (0.5, 0.1, 0.0), human_time=5.0, robot_time=5.0),
     ), cell)
     res = evaluate(p, Scripted([("a", "human"), ("b", "robot")]), record_latency=False)
-    assert any(v["kind"] == "separation" for v in res.violations)
+    assert any(v.kind == "separation" for v in res.violations)
 
 
 def test_failures_drawn_from_chance_of_failure_return_to_pool() -> None:

@@ -287,7 +287,11 @@ def test_learned_handover_lowers_robot_failures() -> None:
     first = np.mean([r["failures"] for r in records[:5]])
     last = np.mean([r["failures"] for r in records[-10:]])
     assert last < first
-    assert all(r["human_tasks"] == 2 for r in records[-10:])
+    # The two seized parts are handed to the human for good; a part the early draws made look bad may
+    # join them (the Wilson bound on a handful of attempts), but never more than one.
+    for r in records[-10:]:
+        human = {tid for tid, _, w in r["sequence"] if w == "human"}
+        assert {"F2", "C3"} <= human and len(human) <= 3, r["sequence"]
 
 
 def test_hazardous_only_robot_rusted_only_human_in_parallel_cell() -> None:

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from planner import plan_file
-from planner.domain import CellSpec, Product, Task, may_do
+from planner.domain import CellSpec, Product, Task
+from planner.rules import RULE_KINDS, may_do
 from planner.evaluator import evaluate
 from planner.fixed_plan import FixedPlanPlanner
 from planner.mohgwo.encoding import decode
@@ -243,15 +244,9 @@ def test_round_loop_reaches_the_goal(planner_cls, scenario: str) -> None:
     assert len(done) == len(set(done))
     assert set(done) | excluded == set(product.ids) and not set(done) & excluded
     assert goal_reached(product, done)
-    kinds = [v["kind"] for v in res.violations]
-    assert not {"unsafe", "ability", "invalid", "sequential"} & set(kinds)
-    if excluded:
-        # Until the evaluator stops on excluded_tasks(), the idle end is reported once as 'stalled'.
-        assert kinds.count("stalled") <= 1
-        if "stalled" in kinds:
-            assert res.rounds[-1]["decision"] == [] and res.violations[-1]["kind"] == "stalled"
-    else:
-        assert res.finished and "stalled" not in kinds
+    kinds = {v.kind for v in res.violations}
+    assert not (RULE_KINDS | {"worker_busy", "not_in_pool", "sequential"}) & kinds
+    assert res.finished and res.end_reason == "finished"
     if not any(t.exclusive_with for t in product.tasks):
         assert not excluded
 

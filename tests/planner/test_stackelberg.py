@@ -162,7 +162,7 @@ def test_table7_cases_stackelberg_is_safe_and_matches_the_paper_where_it_should(
     assert order(seqs[3][1]) == ["S2h", "S3h", "S1h"]
     assert seqs[3][1].makespan_s > seqs[3][0].makespan_s
     # Case 4: the non-game human walks into the cobot's safety range at S2 (Table 7: task fails).
-    assert any(v["kind"] == "separation" for v in seqs[4][1].violations)
+    assert any(v.kind == "separation" for v in seqs[4][1].violations)
 
 
 def test_sequential_cell_gets_one_assignment_per_round() -> None:
@@ -181,7 +181,7 @@ def test_give_up_stalls_only_when_allowed() -> None:
     p = StackelbergPlanner()
     p.reset(product, {"weights": lazy, "give_up": True})
     res = evaluate(product, p, record_latency=False)
-    assert not res.finished and res.violations[0]["kind"] == "stalled"
+    assert not res.finished and res.end_reason == "deadlock"
     p.reset(product, {"weights": lazy})
     assert evaluate(product, p, record_latency=False).finished
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from planner.domain import may_do
+from planner.rules import may_do
 from twin.metrics import deterministic_view
 from twin.orchestrator import Twin, TwinConfig
 from twin.scenario import load

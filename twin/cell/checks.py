@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.domain import Product, robot_may_do
+from planner.domain import Product
+from planner.rules import robot_may_do
 from twin.cell.kinematics import Kinematics
 
 DEFAULT_APPROACH_HEIGHT = 0.10

@@ -132,5 +132,5 @@ def _run_evaluator(ep: Episode) -> dict[str, Any]:
     s["sim_time_s"] = res.makespan_s
     s["wall_s"] = round(wall, 6)
     s["interrupted"] = False
-    s["end_reason"] = "finished" if res.finished else "not finished"
+    s["end_reason"] = res.end_reason  # finished, deadlock or blocked, as the twin says it
     return s

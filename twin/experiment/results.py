@@ -62,7 +62,11 @@ def write_table(df, folder: Path) -> dict[str, Path]:
     parquet = folder / "results.parquet"
     df.to_csv(csv, index=False)
     df.to_parquet(parquet, index=False)
-    return {"csv": csv, "parquet": parquet}
+    # How each planner's episodes ended (finished, deadlock, blocked, max_sim_time...), counted.
+    reasons = folder / "end_reasons.csv"
+    counts = df.assign(end_reason=df["end_reason"].fillna("none").astype(str).str.split(" ").str[0])
+    counts.groupby(["planner", "end_reason"]).size().rename("episodes").reset_index().to_csv(reasons, index=False)
+    return {"csv": csv, "parquet": parquet, "end_reasons": reasons}
 
 
 def _condition(row, axes: Sequence[str]) -> str:

@@ -8,8 +8,8 @@ simulator's integer step grid (``t = n * h``), mirroring how
   order the tasks ended, with the start time the event carries;
 - ``rounds``: the ``decision`` records; their latencies (wall clock) come
   from the ``wall_clock`` metadata record, so the messages stay deterministic;
-- ``violations`` and ``unsafe_assignments``: the ``violation`` records
-  (``planner`` rule: ``TASK->WORKER: problem``; ``ssm`` rule: the robot);
+- ``violations``, ``violation_counts`` and ``unsafe_assignments``: the typed
+  ``violation`` records (kind, task, worker: ``planner.rules.Violation``);
 - ``protective_stops`` and ``time_in_stop_s``: the ``protective_stop``
   on/off edges; a stop that starts at ``t = (k+1) h`` counts the steps
   ``k .. m-1`` when it ends at ``(m+1) h`` (the monitor counts the step
@@ -37,7 +37,11 @@ from typing import Any
 
 import numpy as np
 
+from planner.rules import Violation, ViolationKind, count_by_kind
 from twin.review.log import RunLog
+
+# The twin's unsafe_assignments: a task given to a worker that may never do it (planner.rules kinds).
+UNSAFE_ASSIGNMENT_KINDS = ("hazardous_to_human", "rusted_to_robot", "ability", "out_of_range")
 
 # Where each value comes from, shown in the report.
 FROM_EVENTS = "events"
@@ -109,17 +113,9 @@ def rounds(log: RunLog) -> list[dict[str, Any]]:
 
 
 def violations(log: RunLog) -> list[dict[str, Any]]:
-    out = []
-    for e in log.of_kind("violation"):
-        if e.get("rule") == "planner":
-            head, _, problem = e["detail"].partition(": ")
-            task, _, worker = head.rpartition("->")
-            kind = "invalid" if ("available" in problem or "free" in problem) else "unsafe"
-            out.append({"kind": kind, "t_s": _r6(e["t_s"]), "task": task, "worker": worker, "detail": problem})
-        else:
-            out.append({"kind": e.get("rule", "ssm"), "t_s": _r6(e["t_s"]), "task": None, "worker": "robot",
-                        "detail": e["detail"]})
-    return out
+    """The typed ``violation`` records as ``planner.rules.Violation`` JSON: the kind is the record's ``rule``."""
+    return [Violation(ViolationKind(e["rule"]), e["t_s"], e.get("task"), e.get("worker"), e["detail"]).to_json()
+            for e in log.of_kind("violation")]
 
 
 def stop_intervals(log: RunLog) -> list[tuple[float, float | None]]:
@@ -221,10 +217,11 @@ def recompute(log: RunLog) -> Kpis:
         "assignments": asg,
         "rounds": rnd,
         "violations": vio,
+        "violation_counts": count_by_kind(vio),
         "min_separation_m": None,
         "protective_stops": sum(1 for e in log.of_kind("protective_stop") if e["active"]),
         "time_in_stop_s": time_in_stop(log, n),
-        "unsafe_assignments": sum(1 for x in vio if x["kind"] == "unsafe"),
+        "unsafe_assignments": sum(1 for x in vio if x["kind"] in UNSAFE_ASSIGNMENT_KINDS),
         "idle_time_s": idle_time(log, n, n_tasks),
         "hand_path_length_m": None,
         "prediction_error_m": [{"round": e["round"], "task": e["task"],
