@@ -54,7 +54,7 @@ Readings of the paper (where it leaves things open):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -208,8 +208,13 @@ def build_geometry(
     *,
     sequential: bool = False,
     separation: bool = True,
+    conflict: Callable[[str, str], bool] | None = None,
 ) -> Geometry:
-    """Normalised utility terms (001 Eq. 4-7, 9-10, Tables 3-4) and constraint 1 for every joint action."""
+    """Normalised utility terms (001 Eq. 4-7, 9-10, Tables 3-4) and constraint 1 for every joint action.
+
+    ``conflict(human_task, cobot_task)``: the two may not be started together (e.g. AND/OR alternatives,
+    ``planner.rules.exclusive``); such joint actions are not admissible.
+    """
     # Per action: x, y, z, travel, state, is-task, works, rusted.
     H = np.array([(*a.position, a.travel, a.state, a.kind == "task", a.works, a.rusted) for a in human], float)
     C = np.array([(*a.position, a.travel, a.state, a.kind == "task", a.works, a.rusted) for a in cobot], float)
@@ -234,6 +239,10 @@ def build_geometry(
     for i, a in enumerate(human):
         if a.kind == "task" and a.task in cobot_tasks:
             ok[i, cobot_tasks[a.task]] = False                        # one task, one worker
+        if conflict is not None and a.kind == "task":
+            for t, j in cobot_tasks.items():
+                if conflict(a.task, t):
+                    ok[i, j] = False                                  # 002 Eq. (16): not both alternatives
     if sequential:
         one = task_h[:, None] ^ task_c[None, :]
         ok &= one & ~(task_h[:, None] & works_c[None, :]) & ~(works_h[:, None] & task_c[None, :])
@@ -413,8 +422,11 @@ class StackelbergPlanner(PlannerBase):
             else:
                 reserved = None if state.workers[other].busy else self._engaged(other, state, pool[other])
                 acts[w] = self._free_actions(w, state, pool[w], reserved)
-        return build_geometry(acts["human"], acts["robot"], self.product.cell,
-                              sequential=self.product.cell.mode == "sequential", separation=self.separation)
+        product = self.product
+        conflict = (lambda a, b: rules.exclusive(product.task(a), product.task(b))) if product.has_alternatives else None
+        return build_geometry(acts["human"], acts["robot"], product.cell,
+                              sequential=product.cell.mode == "sequential", separation=self.separation,
+                              conflict=conflict)
 
     def _solve(self, state: CellState) -> tuple[Geometry, int, int, float, float]:
         both_free = not state.workers["human"].busy and not state.workers["robot"].busy

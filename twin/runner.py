@@ -31,7 +31,7 @@ def parse_params(items: list[str]) -> dict[str, Any]:
 
 def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
                    params=None, bus="virtual", channel=None, external_emulator=False, logging=True, rerun=True,
-                   max_sim_time=1800.0):
+                   max_sim_time=1800.0, watchdog_s=30.0, failure_cap=3):
     from twin.cli import fail
     from twin.orchestrator import TwinConfig
     from twin.scenario import load
@@ -55,7 +55,7 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
         macro_step=sc.run.macro_step, mode=mode, logging=logging, rerun=rerun, max_sim_time=max_sim_time,
         bus=bus, bus_channel=channel or ("239.74.163.2" if bus == "udp_multicast" else
                                          "can0" if bus == "socketcan" else "hrc-twin-screwdriver"),
-        external_emulator=external_emulator,
+        external_emulator=external_emulator, watchdog_s=watchdog_s, failure_cap=failure_cap,
     )
     return sc, cfg
 

@@ -63,8 +63,9 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     r = twin("run", "--scenario", "toybox", "--planner", "greedy-v1", "--out", str(out["done"]), "--quiet")
     assert r.returncode == 0, r.stderr
     r = twin("run", "--scenario", str(rusted), "--planner", "greedy-v1", "--mode", "parallel", "--out",
-             str(out["failed"]), "--quiet", "--no-rerun", "--max-sim-time", "80")
-    assert r.returncode == 0, r.stderr
+             str(out["failed"]), "--quiet", "--no-rerun", "--max-sim-time", "80", "--failure-cap", "50")
+    # The cobot keeps failing the rusted hazardous screw nobody else may do until the 80 s cut: exit 3.
+    assert r.returncode == 3 and "unfinished: max_sim_time" in r.stderr, r.stderr
     s = summary(out["failed"])
     assert s["tasks_failed"] >= 1 and s["protective_stops"] >= 1, "the crafted run no longer fails or stops"
     assert summary(out["done"])["finished"]

@@ -28,6 +28,11 @@ def register(app: typer.Typer) -> None:
         no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
+        watchdog: float = typer.Option(30.0, "--watchdog",
+                                       help="Simulated seconds without progress before a stall is handled "
+                                            "(step aside, re-plan, else end as deadlock)."),
+        failure_cap: int = typer.Option(3, "--failure-cap",
+                                        help="Failures of one task by one worker before that pairing is blocked."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
@@ -42,6 +47,11 @@ def register(app: typer.Typer) -> None:
             fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
         if horizon is not None and horizon < 1:
             fail(f"--horizon: must be >= 1, got {horizon}")
+        if not watchdog > 0:
+            fail(f"--watchdog: must be > 0 s, got {watchdog}")
+        if failure_cap < 1:
+            fail(f"--failure-cap: must be >= 1, got {failure_cap}")
         run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
-                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)
+                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet,
+                 watchdog_s=watchdog, failure_cap=failure_cap)
