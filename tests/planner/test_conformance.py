@@ -10,9 +10,9 @@ from __future__ import annotations
 import pytest
 
 from planner.base import NotApplicable
-from planner.rules import RULE_KINDS, exclusive, may_do, unreachable
 from planner.evaluator import evaluate
 from planner.registry import available_planners, load_class
+from planner.rules import RULE_KINDS, exclusive, may_do, unreachable
 from twin.scenario import load, shipped_names
 
 SEEDS = (0, 1)

@@ -12,7 +12,6 @@ import pytest
 
 from planner import plan_file
 from planner.domain import CellSpec, Product, Task
-from planner.rules import RULE_KINDS, may_do
 from planner.evaluator import evaluate
 from planner.fixed_plan import FixedPlanPlanner
 from planner.mohgwo.encoding import decode
@@ -21,6 +20,7 @@ from planner.mohgwo.model import ModelError, build, complexity, ergonomics, goal
 from planner.mohgwo.optimizer import Budget, dominates, optimise
 from planner.mohgwo.pick import PickError, parse_prefer, pick
 from planner.mohgwo.planner import MohgwoPlanner
+from planner.rules import RULE_KINDS, may_do
 from twin.scenario import load, shipped_names
 
 HARD = {"shape": "asymmetric", "weight": "heavy", "grasp": "high", "tool": "specialized", "operation": "high",

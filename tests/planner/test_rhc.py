@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from planner.domain import CellSpec, CellState, Product, Task, WorkerState
-from planner.rules import exclusive, may_do, precedence_met
 from planner.evaluator import evaluate, run_planner
 from planner.predictor import make_predictor
 from planner.registry import PlannerError, make
 from planner.rhc import RHCPlanner
+from planner.rules import exclusive, may_do, precedence_met
 from twin.scenario import load
 
 
