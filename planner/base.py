@@ -41,11 +41,16 @@ class PlannerBase:
     A planner class may define ``conformance_config(product, seed) -> dict``
     (classmethod) to give the conformance suite the configuration it needs
     (e.g. a fixed plan), and ``produces_front = True`` when ``twin plan``
-    should show and pick from a Pareto front (see ``twin.front``).
+    should show and pick from a Pareto front (see ``twin.front``). Rules of the
+    cell (admission, safety range) are in :mod:`planner.rules`; a planner filters
+    its options with them and :func:`planner.check.check_planner` checks it.
     """
 
     id = "base"
     produces_front = False
+    # The human's safety range is kept between the two workers' tasks (001 Sec. 3.2 constraint 1);
+    # a planner whose paper does not impose it (nongame-v1) says False and planner.check counts breaches.
+    keeps_separation = True
 
     def __init__(self) -> None:
         self.product: Product | None = None

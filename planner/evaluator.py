@@ -13,15 +13,21 @@ average of SR_t / D_t over the run, which is independent of the sampling
 rate. D_t is the hand-to-tool distance, SR_t is SR2 while the human works on
 a rusted screw and SR1 otherwise (001 Eq. 1).
 
-A separation violation is counted when both workers are *working* at the
-same time closer than the human's safety range (001 Sec. 3.1.2 constraint
-1); brief passes while moving are reported through ``min_separation_m`` but
-left to the twin's speed-and-separation monitor.
+Every rule comes from the rule book, :mod:`planner.rules`: a decision is cut
+by ``rules.admit`` (the same call as the twin's), each refused assignment is
+a typed ``Violation``; a separation violation is counted when the two
+workers' tasks overlap in time, from dispatch (heading to it) to the end of
+the work, closer than the human's safety range in force (001 Sec. 3.2
+constraint 1, Eq. 1); passes on the way are reported through
+``min_separation_m`` and left to the twin's speed-and-separation monitor.
 
 Hidden truth: with ``failures=True`` a robot attempt on a task with a
-``chance_of_failure`` range fails with a probability drawn uniformly from
-that range (003 Sec. 4.4); the task returns to the pool and the planner
-``observe``s the failure.
+``chance_of_failure`` range fails as ``rules.draw_failure`` draws it (003
+Sec. 4.4); the task returns to the pool and the planner ``observe``s the
+failure. After ``failure_cap`` failures of one (task, worker) the pairing is
+blocked (``rules.FailureCap``), the planner observes ``TaskBlocked``, and a
+task nobody may do any more ends the run as ``blocked``; a planner that
+assigns nothing while the cell is idle ends it as ``deadlock``.
 """
 
 from __future__ import annotations
@@ -232,8 +238,9 @@ def evaluate(
 
     makespan = max((s.t2 for s in segments), default=0.0)
     s_index, min_sep = _safety(product, segments, makespan, dt)
-    # 001 Sec. 3.2 constraint 1 over the work phases; brief passes while moving are left to the twin's monitor.
-    violations.extend(rules.separation_breaches(product, [(s.task, s.worker, s.t1, s.t2) for s in segments]))
+    # 001 Sec. 3.2 constraint 1 from each dispatch (heading to the task) to the end of the work, as the twin
+    # judges it; passes on the way are left to the twin's speed-and-separation monitor.
+    violations.extend(rules.separation_breaches(product, [(s.task, s.worker, s.t0, s.t2) for s in segments]))
     finished = (not remaining or _nothing_left(product, planner, remaining, done, cap)) \
         and all(c is None for c in current.values())
     if finished and cap.tasks:

@@ -12,15 +12,15 @@ For a cell state, a worker and a task this module answers
   ``not_in_pool``               unknown id, done, under way, or twice in one decision
   ``worker_busy``               the worker is working, or has a task in this decision
   ``blocked``                   this (task, worker) pairing failed ``cap`` times
-  ``alternative``               an AND/OR alternative is done *or under way* (002 Eq. 16)
-  ``precedence``                an AND predecessor (000 Eq. 7) or every OR predecessor
-                                (002 Eq. 9) is not done
   ``hazardous_to_human``        a hazardous task to the human (000 Eq. 6)
   ``rusted_to_robot``           a rusted screw to the cobot (001 Sec. 3.1.1), unless the
                                 cell allows it (``cobot_may_remove_rusted``)
   ``ability``                   a task the cobot cannot do for another reason (``robot_able``)
   ``out_of_range``              a task outside the cobot's working range (001 Sec. 3.1,
                                 constraint 2; Fig. 1: an annulus around its base)
+  ``alternative``               an AND/OR alternative is done *or under way* (002 Eq. 16)
+  ``precedence``                an AND predecessor (000 Eq. 7) or every OR predecessor
+                                (002 Eq. 9) is not done
   ``sequential``                a second worker would work in a sequential cell (000 Sec. II-3)
   ============================  =====================================================
 
@@ -242,7 +242,11 @@ def clear_of(product: Product, worker: str, task: Task, others: Iterable[tuple[s
 
 def separation_breaches(product: Product, spans: Iterable[tuple[str, str, float, float]]) -> list[Violation]:
     """Pairs of human and robot spans ``(task, worker, t0, t1)`` that overlap in time at task points closer
-    than the safety range in force (001 Sec. 3.2 constraint 1, Eq. 1), one violation per pair."""
+    than the safety range in force (001 Sec. 3.2 constraint 1, Eq. 1), one violation per pair.
+
+    A span runs from the dispatch (the worker heads to the task) to the end of the work, as the rule
+    says "works on, or heads to"; the twin judges the same pairs online (:func:`separation_at_start`).
+    """
     spans = list(spans)
     hs = [s for s in spans if s[1] == "human"]
     rs = [s for s in spans if s[1] == "robot"]
@@ -259,6 +263,24 @@ def separation_breaches(product: Product, spans: Iterable[tuple[str, str, float,
                     out.append(Violation(ViolationKind.SEPARATION, max(h0, r0), h_task, "human",
                                          f"working {d:.3f} m from the robot at {r_task}, safety range {sr:.2f} m"))
     out.sort(key=lambda v: v.t)
+    return out
+
+
+def separation_at_start(product: Product, state: CellState, assignments: Sequence[Assignment]) -> list[Violation]:
+    """The separation breaches that admitted ``assignments`` open at ``state.t``: each against the busy
+    workers' tasks and the assignments before it (the online form of :func:`separation_breaches`)."""
+    others = occupied(product, state)
+    out = []
+    for a in assignments:
+        task = product.task(a.task)
+        for w, t in others:
+            if product.cell.mode != "sequential" and not separated(product.cell, task, a.worker, t, w):
+                human_task, robot_task = (task, t) if a.worker == "human" else (t, task)
+                d = math.dist(task.position, t.position)
+                out.append(Violation(ViolationKind.SEPARATION, state.t, human_task.id, "human",
+                                     f"working {d:.3f} m from the robot at {robot_task.id}, safety range "
+                                     f"{safety_range(product.cell, human_task):.2f} m"))
+        others.append((a.worker, task))
     return out
 
 
@@ -290,6 +312,9 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
     if (task_id, worker) in set(blocked):
         return v(ViolationKind.BLOCKED, f"{task_id} -> {worker} failed too often")
     task = product.task(task_id)
+    problem = ability_problem(worker, task, cell)
+    if problem is not None:
+        return v(problem, _ABILITY_TEXT[problem])
     if product.has_alternatives:
         going = [*state.done, *state.in_progress, *(a.task for a in taken)]
         clash = next((x for x in going if exclusive(task, product.task(x))), None)
@@ -299,9 +324,6 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
     if not precedence_met(task, state.done):
         missing = [p for p in task.after if p not in state.done] or [" or ".join(task.after_any)]
         return v(ViolationKind.PRECEDENCE, "precedence: " + ", ".join(missing) + " not done (000 Eq. 7, 002 Eq. 9)")
-    problem = ability_problem(worker, task, cell)
-    if problem is not None:
-        return v(problem, _ABILITY_TEXT[problem])
     if cell.mode == "sequential":
         other_busy = any(ws.busy for w, ws in state.workers.items() if w != worker)
         if other_busy or taken:
@@ -398,7 +420,7 @@ __all__ = [
     "DEFAULT_FAILURE_CAP", "RULE_KINDS", "UNSAFE_KINDS", "FailureCap", "Violation", "ViolationKind", "ability_problem", "admission", "admit",
     "available", "available_now", "blocked_closure", "clear_of", "count_by_kind", "draw_failure", "exclusive",
     "human_may_do", "in_working_range", "may_do", "may_start", "nothing_left", "occupied", "precedence_met",
-    "robot_may_do", "safety_range", "separated", "separation_breaches", "startable", "unreachable",
+    "robot_may_do", "safety_range", "separated", "separation_at_start", "separation_breaches", "startable", "unreachable",
 ]
 
 

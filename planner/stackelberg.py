@@ -462,6 +462,7 @@ class NonGamePlanner(StackelbergPlanner):
     id = "nongame-v1"
 
     separation = False
+    keeps_separation = False  # 001 Sec. 5.1.2: each side ignores the other; Table 7 case 4 breaches SR
 
     def _solve(self, state: CellState) -> tuple[Geometry, int, int, float, float]:
         g = self.game(state)

@@ -24,7 +24,7 @@ Families (``FAMILIES``):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -292,3 +292,9 @@ def generate_product(family: str, n_tasks: int, seed: int):
     from twin.scenario import from_dict
 
     return from_dict(tomllib.loads(generate(family, n_tasks, seed)), f"<{family}-{n_tasks}-s{seed}>")
+
+
+def generated_products(families: Iterable[str] | None = None, sizes: Iterable[int] = (6, 14),
+                       seeds: Iterable[int] = (0, 1)) -> list:
+    """A list of generated ``Product``s (every family x size x seed), e.g. for ``planner.check.check_planner``."""
+    return [generate_product(f, n, s).product for f in (families or FAMILIES) for n in sizes for s in seeds]

@@ -312,7 +312,7 @@ class Twin:
         decision = self.planner.decide(state)
         latency_ms = (time.perf_counter() - wall) * 1e3
         assignments, refused = rules.admit(self.product, state, decision.assignments, blocked=state.blocked)
-        for v in refused:
+        for v in refused + rules.separation_at_start(self.product, state, assignments):
             self._violation(v)
         self._last_refused = refused
         predicted = None

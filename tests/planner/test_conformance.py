@@ -1,4 +1,5 @@
-"""One conformance suite for every registered planner on every shipped scenario.
+"""One conformance suite for every registered planner: ``planner.check.check_planner`` on every shipped
+scenario and on generated products, plus the timeline checks only the suite makes.
 
 A planner joins by registering (entry-point group ``hrc_twin.planners``). It may
 give the suite the configuration it needs through a ``conformance_config``
@@ -10,70 +11,64 @@ from __future__ import annotations
 import pytest
 
 from planner.base import NotApplicable
+from planner.check import PlannerCheckError, check_planner
 from planner.evaluator import evaluate
 from planner.registry import available_planners, load_class
-from planner.rules import RULE_KINDS, exclusive, may_do, unreachable
+from planner.rules import may_do, unreachable
+from twin.generate import generated_products
 from twin.scenario import load, shipped_names
 
 SEEDS = (0, 1)
 
 
-def _run(planner_id: str, scenario: str, seed: int):
-    product = load(scenario).product
-    cls = load_class(planner_id)
-    config = {"seed": seed}
-    if hasattr(cls, "conformance_config"):
-        config.update(cls.conformance_config(product, seed))
-    planner = cls()
-    try:
-        planner.reset(product, config)
-    except NotApplicable as exc:
-        pytest.skip(f"{planner_id} not applicable to {scenario}: {exc}")
-    return product, planner, evaluate(product, planner, planner_id=planner_id, seed=seed, record_latency=False)
-
-
-def _excluded(planner, product, res) -> set[str]:
-    """Tasks legitimately left undone: AND/OR alternatives ruled out by what was done (002 Eq. 16),
-    and what a selective planner declared excluded."""
-    done = {a["task"] for a in res.assignments if a["outcome"] == "done"}
-    fn = getattr(planner, "excluded_tasks", None)
-    return set(unreachable(product, done)) | (set(fn()) if fn else set())
-
-
 @pytest.mark.parametrize("scenario", shipped_names())
 @pytest.mark.parametrize("planner_id", available_planners())
 def test_conformance(planner_id: str, scenario: str) -> None:
-    product, planner, res = _run(planner_id, scenario, SEEDS[0])
-    excluded = _excluded(planner, product, res)
-    assert not [v for v in res.violations if v.kind in RULE_KINDS], res.violations
-    assert res.end_reason == "finished", res.end_reason
-    done_order = [a["task"] for a in res.assignments if a["outcome"] == "done"]
-    # Finishes: every task done exactly once, except alternatives the planner excluded.
-    assert len(done_order) == len(set(done_order))
-    assert set(done_order) | excluded == set(product.ids), f"undone: {set(product.ids) - set(done_order) - excluded}"
-    assert not (set(done_order) & excluded)
-    # Never both of two alternatives.
-    for i, a in enumerate(done_order):
-        for b in done_order[i + 1:]:
-            assert not exclusive(product.task(a), product.task(b)), f"{a} and {b} are alternatives"
-    # Precedence (000 Eq. 7): a task starts only after its predecessors ended.
+    product = load(scenario).product
+    report = check_planner(planner_id, [product], seeds=SEEDS[:1])
+    if not report.runs:
+        pytest.skip(f"{planner_id} not applicable to {scenario}: {report.skipped}")
+    # Timeline: precedence (000 Eq. 7) holds in time and every worker may do what it did.
+    cls = load_class(planner_id)
+    config = {"seed": 0, **(cls.conformance_config(product, 0) if hasattr(cls, "conformance_config") else {})}
+    planner = cls()
+    planner.reset(product, config)
+    res = evaluate(product, planner, planner_id=planner_id, record_latency=False)
+    done = {a["task"] for a in res.assignments if a["outcome"] == "done"}
+    fn = getattr(planner, "excluded_tasks", None)
+    excluded = set(unreachable(product, done)) | (set(fn()) if fn else set())
     end = {a["task"]: a["end_s"] for a in res.assignments if a["outcome"] == "done"}
     for a in res.assignments:
         for p in product.task(a["task"]).after:
             if p in excluded:
                 continue
             assert p in end and end[p] <= a["start_s"] + 1e-9, f"{a['task']} started before {p} ended"
-        task = product.task(a["task"])
-        # Never a hazardous task to the human (000 Eq. 6); never a rusted screw to the cobot (001 Sec. 3.1.1).
-        assert may_do(a["worker"], task, product.cell), a
-    # Deterministic for a seed.
-    _, _, again = _run(planner_id, scenario, SEEDS[0])
-    assert again.assignments == res.assignments
-    assert again.makespan_s == res.makespan_s
+        assert may_do(a["worker"], product.task(a["task"]), product.cell), a
 
 
 @pytest.mark.parametrize("planner_id", available_planners())
 def test_other_seed_also_conforms(planner_id: str) -> None:
-    product, planner, res = _run(planner_id, "hdd", SEEDS[1])
-    assert not [v for v in res.violations if v.kind in RULE_KINDS] and res.end_reason == "finished"
-    assert {a["task"] for a in res.assignments if a["outcome"] == "done"} | _excluded(planner, product, res) == set(product.ids)
+    check_planner(planner_id, [load("hdd").product], seeds=SEEDS[1:])
+
+
+@pytest.mark.parametrize("planner_id", available_planners())
+def test_conforms_on_generated_products(planner_id: str) -> None:
+    report = check_planner(planner_id, generated_products(sizes=(7,), seeds=(3,)), seeds=(0,), determinism=False)
+    assert report.runs >= 1
+
+
+def test_the_checker_catches_a_rule_breaking_planner(monkeypatch) -> None:
+    """check_planner fails a planner that hands the human a hazardous task (000 Eq. 6)."""
+    from planner import registry
+
+    monkeypatch.setitem(registry.BUILTIN, "reckless-test", "reckless:RecklessPlanner")
+    with pytest.raises(PlannerCheckError, match="hazardous_to_human"):
+        check_planner("reckless-test", [load("toybox").product], seeds=(0,))
+
+
+def test_not_applicable_is_reported_not_failed(monkeypatch) -> None:
+    from planner import registry
+
+    monkeypatch.setitem(registry.BUILTIN, "picky-test", "reckless:PickyPlanner")
+    report = check_planner("picky-test", [load("toybox").product], seeds=(0,))
+    assert report.runs == 0 and report.skipped and isinstance(NotApplicable("x"), Exception)
