@@ -81,6 +81,7 @@ from typing import Any
 
 import numpy as np
 
+from hrc_errors import UserError
 from planner.base import PlannerBase
 from planner.domain import (
     CONTACT_KINDS,
@@ -141,7 +142,7 @@ def wilson_lower(failures: np.ndarray, attempts: np.ndarray, z: float = 1.645) -
     return np.where(attempts > 0, lb, 0.0)
 
 
-class StateFileError(ValueError):
+class StateFileError(UserError, ValueError):
     """A state file that does not belong to this product or cannot be read."""
 
 

@@ -22,12 +22,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hrc_errors import UserError
 from planner.domain import Product, Worker, may_do
 
 FORMAT = "hrc-twin-plan/1"
 
 
-class PlanError(ValueError):
+class PlanError(UserError, ValueError):
     """A plan file that cannot be read or does not fit the product; the message is one line."""
 
 

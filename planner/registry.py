@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from importlib.metadata import entry_points
 from typing import Any
 
+from hrc_errors import UserError
 from planner.base import Planner
 
 GROUP = "hrc_twin.planners"
@@ -29,7 +30,7 @@ BUILTIN: dict[str, str] = {
 }
 
 
-class PlannerError(Exception):
+class PlannerError(UserError):
     """A planner id is unknown or its plugin failed to load."""
 
 

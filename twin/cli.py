@@ -16,8 +16,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from planner.registry import PlannerError
-from twin.scenario import ScenarioError
+from twin.errors import UsageError, UserError, fail  # noqa: F401 - fail, UsageError: names commands used
+from twin.show import print_evaluation
 
 app = typer.Typer(
     add_completion=False,
@@ -27,14 +27,6 @@ app = typer.Typer(
 )
 console = Console()
 err = Console(stderr=True)
-
-
-class UsageError(Exception):
-    """Bad input detected by a command: one line, exit 2."""
-
-
-def fail(msg: str) -> None:
-    raise UsageError(msg)
 
 
 @app.command("scenarios")
@@ -128,22 +120,6 @@ def plan_cmd(
     print_evaluation(sc.product, res, f"{sc.name} / {planner} / seed {seed}")
 
 
-def print_evaluation(product, res, title: str) -> None:
-    """The sequence table, T, S and the violations of a kinematic-evaluator run."""
-    table = Table(title=title)
-    for col in ("#", "task", "name", "worker", "start s", "end s", "outcome"):
-        table.add_column(col)
-    for i, a in enumerate(res.assignments, 1):
-        table.add_row(str(i), a["task"], product.task(a["task"]).name, a["worker"], f"{a['start_s']:.2f}",
-                      f"{a['end_s']:.2f}", a["outcome"])
-    console.print(table)
-    console.print(f"makespan T = {res.makespan_s:.2f} s   safety index S = {res.safety_index:.4f}   "
-                  f"min separation = {res.min_separation_m:.3f} m   violations = {len(res.violations)}")
-    for v in res.violations:
-        console.print(f"  [red]violation[/red] {v['kind']} at {v['t_s']:.2f} s: task {v['task']} "
-                      f"{v['worker']}: {v['detail']}")
-
-
 @app.command("planners")
 def planners_cmd() -> None:
     """List registered planner ids."""
@@ -168,30 +144,40 @@ def _register_command_modules() -> None:
 _register_command_modules()
 
 
+def report(exc: UserError) -> None:
+    """Bad input on stderr: ``twin: <line>`` per problem."""
+    for line in exc.lines():
+        print(f"twin: {line}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point: run the app, turning known input errors into exit status 2."""
+    """Entry point: the one place where bad input becomes ``twin: <line>`` and exit status 2.
+
+    Any other exception is a bug and keeps its traceback.
+    """
+    import click
+
     try:
         rc = app(args=argv, standalone_mode=False)
-    except ScenarioError as exc:
-        for line in exc.problems:
-            print(line, file=sys.stderr)
-        return 2
-    except (PlannerError, UsageError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except UserError as exc:
+        report(exc)
         return 2
     except typer.Exit as exc:
         return exc.exit_code
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
+        print("twin: interrupted", file=sys.stderr)
         return 130
-    except Exception as exc:  # the CLI library's usage errors (bad option, missing argument)
-        if type(exc).__name__ == "Abort":
-            print("aborted", file=sys.stderr)
-            return 130
-        if hasattr(exc, "show") and hasattr(exc, "exit_code"):
-            exc.show()
-            return int(exc.exit_code) or 2
-        raise
+    except click.exceptions.Abort:
+        print("twin: aborted", file=sys.stderr)
+        return 130
+    except click.ClickException as exc:  # the CLI library's usage errors (bad option, missing argument)
+        msg = " ".join(exc.format_message().split())
+        ctx = getattr(exc, "ctx", None)
+        where = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""
+        print(f"twin: {msg}{where}", file=sys.stderr)
+        return int(exc.exit_code) or 2
+    except BrokenPipeError:  # `twin ... | head`: the reader left; nothing more to say
+        return 0
     # Without standalone mode the CLI library returns Ctrl-C and Exit(n) as a value rather than exiting.
     return rc if isinstance(rc, int) else 0
 

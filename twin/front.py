@@ -26,7 +26,8 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from twin.cli import fail, print_evaluation
+from twin.errors import fail
+from twin.show import print_evaluation
 
 console = Console()
 DEFAULT_DIR = Path("logs") / "plan"

@@ -59,6 +59,7 @@ from planner.domain import TaskDone as PlannerTaskDone
 from planner.domain import TaskFailed as PlannerTaskFailed
 from planner.registry import make as make_planner
 from twin import events as ev
+from twin.errors import UserError
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig
 from twin.scenario import Scenario
@@ -80,6 +81,7 @@ class TwinConfig:
     bus: str = "virtual"
     bus_channel: str = "hrc-twin-screwdriver"
     external_emulator: bool = False
+    emulator_timeout_s: float = 10.0  # how long to wait for an external emulator's first heartbeat
     # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
     # exactly when the screwdriver emulator runs as its own, real-time process.
     realtime: bool | None = None
@@ -87,8 +89,12 @@ class TwinConfig:
     ssm: SSMConfig = field(default_factory=SSMConfig)
 
 
-class TwinError(Exception):
-    """A run cannot start (bad scenario for the cell, unreachable task...)."""
+class TwinError(UserError):
+    """A run cannot start (bad scenario for the cell, unreachable task, no emulator...)."""
+
+
+class EmulatorUnavailable(TwinError):
+    """``--external-emulator``: no emulator answers on the bus (the message names the bus and the fix)."""
 
 
 @dataclass
@@ -158,6 +164,9 @@ class Twin:
         from drivers.screwdriver.bus import open_bus
         from drivers.screwdriver.driver import ScrewdriverDriver
 
+        if self.cfg.external_emulator and self.cfg.bus == "virtual":
+            raise EmulatorUnavailable("--external-emulator: the virtual bus lives inside this process, so no other process "
+                            "can reach it; use --bus udp_multicast or --bus socketcan")
         self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
         self.emulator = None
         self.emu_bus = None
@@ -168,6 +177,18 @@ class Twin:
             # Idle status every 100 ms (10 ms while loosening): the same information, a tenth of the frames.
             self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed), idle_status_period_s=0.1)
         self.driver = ScrewdriverDriver(self.bus)
+        if self.cfg.external_emulator:
+            self._await_emulator()
+
+    def _await_emulator(self) -> None:
+        """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
+        if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
+            self.bus.shutdown()
+            self.human.terminate()
+            raise EmulatorUnavailable(
+                f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
+                f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
+                f"with `python -m drivers.screwdriver.emulator --bus {self.cfg.bus} --channel {self.cfg.bus_channel}`")
 
     def _make_predictor(self):
         if self.cfg.predictor in (None, "", "none"):

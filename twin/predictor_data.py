@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hrc_errors import UserError
 from planner.predictor.base import COMFORT_DISTANCE, sector_of
 from planner.predictor.image import Window, hand_window, render
 from planner.predictor.rule import rule_direction
@@ -40,7 +41,7 @@ DATA_WORK_TIME = 0.1   # s
 MAX_STEPS = 400
 
 
-class DataError(Exception):
+class DataError(UserError):
     """The FMU is missing or does not expose the variables the generator needs."""
 
 

@@ -15,7 +15,7 @@ REPO_LOGS = Path("logs")
 
 def parse_params(items: list[str]) -> dict[str, Any]:
     """``KEY=VALUE`` pairs; VALUE is read as JSON where it parses (numbers, true, lists), else as text."""
-    from twin.cli import fail
+    from twin.errors import fail
 
     out: dict[str, Any] = {}
     for item in items:
@@ -30,9 +30,10 @@ def parse_params(items: list[str]) -> dict[str, Any]:
 
 
 def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
-                   params=None, bus="virtual", channel=None, external_emulator=False, logging=True, rerun=True,
+                   params=None, bus="virtual", channel=None, external_emulator=False, emulator_timeout=10.0, logging=True, rerun=True,
                    max_sim_time=1800.0):
-    from twin.cli import fail
+    from twin import options
+    from twin.errors import fail
     from twin.orchestrator import TwinConfig
     from twin.scenario import load
 
@@ -49,20 +50,21 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
     from planner.registry import load_class
 
     load_class(planner_id)  # unknown ids fail here with a clear line
+    options.predictor(predictor or sc.run.predictor, "--predictor" if predictor else f"{sc.path}: run.predictor")
     cfg = TwinConfig(
         planner=planner_id, predictor=predictor or sc.run.predictor,
         seed=sc.run.seed if seed is None else seed, planner_config=planner_config,
         macro_step=sc.run.macro_step, mode=mode, logging=logging, rerun=rerun, max_sim_time=max_sim_time,
         bus=bus, bus_channel=channel or ("239.74.163.2" if bus == "udp_multicast" else
                                          "can0" if bus == "socketcan" else "hrc-twin-screwdriver"),
-        external_emulator=external_emulator,
+        external_emulator=external_emulator, emulator_timeout_s=emulator_timeout,
     )
     return sc, cfg
 
 
 def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
-    from twin.cli import fail
-    from twin.orchestrator import Twin, TwinError
+    from twin.errors import fail
+    from twin.orchestrator import EmulatorUnavailable, Twin, TwinError
 
     console = Console(stderr=True)
     sc, cfg = resolve_config(scenario, **kw)
@@ -72,6 +74,8 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
 
     try:
         twin = Twin(sc, cfg, out_dir=out_dir, run_id=run_id)
+    except EmulatorUnavailable:
+        raise
     except TwinError as exc:
         fail(f"{sc.path}: {exc}")
     except PlanError as exc:

@@ -18,13 +18,18 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from hrc_errors import UserError
 from planner.domain import CONTACT_KINDS, CellSpec, Product, Task, robot_may_do
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 DIRECTIONS = ("x+", "x-", "y+", "y-", "z+", "z-")
+# Most tasks a product may have: the cell's MuJoCo model holds one body per task, and the planners'
+# rounds grow with the task count. 1 000 runs in `twin run`; 10 000 does not (MuJoCo's arena overflows).
+MAX_TASKS = 1000
+MAX_TASK_TIME_S = 86400.0
 
 
-class ScenarioError(Exception):
+class ScenarioError(UserError):
     """All problems found in one or more scenario files, one line each."""
 
     def __init__(self, problems: list[str]):
@@ -78,6 +83,53 @@ def _pos_number(allow_zero: bool = True):
             return f"must be {'>= 0' if allow_zero else '> 0'}, got {v!r}"
         return None
     return check
+
+
+def _range(lo: float, hi: float, why: str):
+    """A finite number in [lo, hi]; ``why`` names the component whose range it is."""
+    def check(v: Any) -> str | None:
+        if not _num(v):
+            return f"expected a number, got {v!r}"
+        if not math.isfinite(v):
+            return f"must be finite, got {v!r}"
+        if v < lo:
+            return f"must be >= {lo:g} ({why}), got {v!r}"
+        if v > hi:
+            return f"must be <= {hi:g} ({why}), got {v!r}"
+        return None
+    return check
+
+
+def _human_start(v: Any) -> str | None:
+    if (msg := _vec(3)(v)) is not None:
+        return msg
+    if not (all(-10 <= x <= 10 for x in v[:2]) and 0 <= v[2] <= 10):
+        return f"must lie in x, y in [-10, 10] m and z in [0, 10] m (the human FMU's x0, y0, z0), got {v!r}"
+    return None
+
+
+def _seed(v: Any) -> str | None:
+    if (msg := _int(v)) is not None:
+        return msg
+    return None if 0 <= v <= 2**63 - 1 else f"must be an integer in [0, 2**63 - 1], got {v!r}"
+
+
+def _macro_step(v: Any) -> str | None:
+    from twin.options import macro_step_problem
+
+    return macro_step_problem(v)
+
+
+def _horizon(v: Any) -> str | None:
+    if (msg := _int(v)) is not None:
+        return msg
+    return None if 1 <= v <= 50 else f"must be an integer in [1, 50], got {v!r}"
+
+
+def _predictor(v: Any) -> str | None:
+    from planner.predictor import KNOWN
+
+    return None if v in KNOWN else f"unknown predictor {v!r}; known: {', '.join(KNOWN)}"
 
 
 def _str(v: Any) -> str | None:
@@ -147,8 +199,9 @@ TASK_FIELDS: dict[str, tuple[Any, bool]] = {
     "position": (_vec(3), True),
     "condition": (_enum("normal", "rusted"), False),
     "hazardous": (_bool, False),
-    "human_time": (_pos_number(), True),
-    "robot_time": (_pos_number(), True),
+    # A task longer than a day is a typo (and the human FMU's work_time input stops at 86 400 s).
+    "human_time": (_range(0.0, MAX_TASK_TIME_S, "at most a day, the human FMU's work_time range"), True),
+    "robot_time": (_range(0.0, MAX_TASK_TIME_S, "at most a day"), True),
     "after": (_str_list, False),
     "module": (_str, False),
     "exclusive_with": (_str_list, False),
@@ -165,18 +218,19 @@ TASK_FIELDS: dict[str, tuple[Any, bool]] = {
 CELL_FIELDS: dict[str, Any] = {
     "robot_base": _vec(3),
     "robot_start": _vec(3),
-    "human_start": _vec(3),
+    "human_start": _human_start,
     "table_center": _vec(3),
     "table_size": _vec(2),
     "product_pose": _vec(4),
-    "hand_speed": _pos_number(False),
-    "ee_speed": _pos_number(False),
-    "sr1": _pos_number(False),
-    "sr2": _pos_number(False),
-    "tau": _pos_number(),
-    "comfort_distance": _pos_number(),
-    "robot_reach": _pos_number(False),
-    "shoulder_height": _pos_number(),
+    # Ranges of the human FMU's parameters (fmus/human_motion/modelDescription.xml).
+    "hand_speed": _range(1e-6, 10.0, "the human FMU's hand_speed range, m/s"),
+    "ee_speed": _range(1e-3, 10.0, "m/s"),
+    "sr1": _range(1e-6, 5.0, "the human FMU's sr1 range, m"),
+    "sr2": _range(1e-6, 5.0, "the human FMU's sr2 range, m"),
+    "tau": _range(0.0, 1e3, "m per s of effort"),
+    "comfort_distance": _range(0.0, 5.0, "the human FMU's comfort_distance range, m"),
+    "robot_reach": _range(1e-3, 5.0, "m"),
+    "shoulder_height": _range(0.0, 5.0, "m"),
     "working_range": _vec(2),
     "mode": _enum("parallel", "sequential"),
     "cobot_may_remove_rusted": _bool,
@@ -191,10 +245,10 @@ PRODUCT_FIELDS: dict[str, tuple[Any, bool]] = {
 
 RUN_FIELDS: dict[str, Any] = {
     "planner": _str,
-    "predictor": _str,
-    "seed": _int,
-    "macro_step": _pos_number(False),
-    "horizon": _int,
+    "predictor": _predictor,
+    "seed": _seed,
+    "macro_step": _macro_step,
+    "horizon": _horizon,
 }
 
 
@@ -222,6 +276,9 @@ def read_toml(path: Path, label: str, error: type[Exception] = ScenarioError) ->
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise error([f"{label}: file: cannot read ({exc.strerror or exc})"]) from None
+    except UnicodeDecodeError as exc:
+        raise error([f"{label}: file: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})"]) \
+            from None
     try:
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
@@ -314,6 +371,9 @@ def from_dict(data: dict[str, Any], label: str = "<scenario>", path: Path | None
     raw_tasks = data.get("task", [])
     if not isinstance(raw_tasks, list) or not raw_tasks:
         bad("file", "task", "expected at least one [[task]] table")
+        raw_tasks = []
+    elif len(raw_tasks) > MAX_TASKS:
+        bad("file", "task", f"{len(raw_tasks)} tasks: at most {MAX_TASKS} per product (one MuJoCo body per task)")
         raw_tasks = []
     tasks: list[Task] = []
     seen: dict[str, int] = {}
@@ -429,29 +489,36 @@ def _check_geometry(t: Task, cell: CellSpec, bad) -> None:
 
 
 def find_cycle(tasks: list[Task]) -> list[str] | None:
-    """A precedence cycle as ids ``[a, b, ..., a]`` (a must come after b ...), or None."""
+    """A precedence cycle as ids ``[a, b, ..., a]`` (a must come after b ...), or None.
+
+    Iterative depth-first search: a chain of any length, in any order, never reaches Python's recursion limit.
+    """
     after = {t.id: [a for a in t.after] for t in tasks}
     color: dict[str, int] = {}
-    stack: list[str] = []
-
-    def visit(n: str) -> list[str] | None:
-        color[n] = 1
-        stack.append(n)
-        for m in after.get(n, []):
+    for t in tasks:
+        if color.get(t.id, 0):
+            continue
+        path: list[str] = [t.id]
+        on_path = {t.id: 0}
+        iters = [iter(after[t.id])]
+        color[t.id] = 1
+        while iters:
+            m = next(iters[-1], None)
+            if m is None:
+                iters.pop()
+                n = path.pop()
+                del on_path[n]
+                color[n] = 2
+                continue
             if m not in after:
                 continue
             if color.get(m) == 1:
-                i = stack.index(m)
-                return stack[i:] + [m]
-            if color.get(m, 0) == 0 and (c := visit(m)):
-                return c
-        stack.pop()
-        color[n] = 2
-        return None
-
-    for t in tasks:
-        if color.get(t.id, 0) == 0 and (c := visit(t.id)):
-            return c
+                return path[on_path[m]:] + [m]
+            if color.get(m, 0) == 0:
+                color[m] = 1
+                on_path[m] = len(path)
+                path.append(m)
+                iters.append(iter(after[m]))
     return None
 
 

@@ -23,6 +23,8 @@ from typing import Any, Literal
 
 import can
 
+from hrc_errors import UserError
+
 BUS_KINDS = ("virtual", "udp_multicast", "socketcan")
 DEFAULT_CHANNELS = {"virtual": "sd0", "udp_multicast": "239.74.163.2", "socketcan": "vcan0"}
 DEFAULT_UDP_PORT = 43113
@@ -30,7 +32,7 @@ DEFAULT_UDP_PORT = 43113
 Direction = Literal["tx", "rx"]
 
 
-class BusConfigError(ValueError):
+class BusConfigError(UserError, ValueError):
     """A bus that cannot be opened as configured (one line naming kind, channel and reason)."""
 
 

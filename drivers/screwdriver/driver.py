@@ -311,6 +311,27 @@ class ScrewdriverDriver(FrameEndpoint):
                 self._send_stop(t)
         return job.outcome
 
+    def wait_for_heartbeat(self, timeout_s: float = 10.0,
+                           clock: Callable[[], float] = time.perf_counter) -> float | None:
+        """Block until the device's heartbeat (or a status) arrives; seconds waited, or None after ``timeout_s``.
+
+        For a device that runs as its own process: the twin calls it before its first step so that a
+        missing emulator is one clear refusal instead of minutes of failed jobs.
+        """
+        t0 = clock()
+        while True:
+            left = timeout_s - (clock() - t0)
+            if left <= 0:
+                return None
+            msg = self.bus.recv(timeout=min(left, 0.1))
+            if msg is None:
+                continue
+            before = (self.last_heartbeat, self.last_status)
+            self._on_frame(msg, 0.0)
+            self._drained = len(self.frames)  # frames of the wait are not part of any run's log
+            if (self.last_heartbeat, self.last_status) != before:
+                return clock() - t0
+
     def ping(self, timeout_s: float = 0.5, clock: Callable[[], float] = time.perf_counter) -> float | None:
         """One request/response round trip (a command without Start/Stop); seconds, or None on timeout."""
         seq = self._next_seq()

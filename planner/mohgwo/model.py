@@ -43,6 +43,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
+from hrc_errors import UserError
 from planner.domain import Product, Task, Worker, may_do
 
 # 002 Table I: disassembly complexity criteria and their level values.
@@ -84,7 +85,7 @@ _KEY_ALIASES = {
 C_MIN = sum(min(levels.values()) for levels in COMPLEXITY_LEVELS.values())
 
 
-class ModelError(ValueError):
+class ModelError(UserError, ValueError):
     """A task's complexity or strain rating names an unknown criterion or level."""
 
 

@@ -22,10 +22,12 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from hrc_errors import UserError
+
 OBJECTIVES = ("profit", "cost", "time")
 
 
-class PickError(ValueError):
+class PickError(UserError, ValueError):
     """A pick index or preference string that cannot be used."""
 
 

@@ -9,13 +9,14 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from hrc_errors import UserError
 from planner.domain import Product
 from planner.predictor.base import HumanPredictor, NonePredictor, Prediction, sector_angle, sector_of
 
 KNOWN = ("none", "rule-v1", "cnn-v1")
 
 
-class PredictorError(ValueError):
+class PredictorError(UserError, ValueError):
     """Unknown predictor id or unusable predictor configuration."""
 
 

@@ -78,7 +78,7 @@ def test_cycle_reported_on_one_line() -> None:
         (lambda d: d["task"][0].update(kind="bolt"), "1.kind: expected one of screw, part"),
         (lambda d: d["task"][0].update(hazardous="yes"), "1.hazardous: expected true or false"),
         (lambda d: d["task"][6].update(condition="rusted"), "7.hazardous: nobody may do this task"),
-        (lambda d: d["cell"].update(hand_speed=0), "cell.hand_speed: must be > 0"),
+        (lambda d: d["cell"].update(hand_speed=0), "cell.hand_speed: must be >= 1e-06"),
         (lambda d: d["cell"].update(warp=1), "cell.warp: unknown key"),
         (lambda d: d.update(extra={}), "file.extra: unknown key"),
         (lambda d: d["task"][0].pop("name"), "1.name: missing"),

@@ -22,7 +22,7 @@ import typer
 
 
 def _parse_cof(items: list[str], ids: tuple[str, ...]) -> dict[str, tuple[float, float]]:
-    from twin.cli import fail
+    from twin.errors import fail
 
     out: dict[str, tuple[float, float]] = {}
     for item in items:
@@ -43,7 +43,7 @@ def _parse_cof(items: list[str], ids: tuple[str, ...]) -> dict[str, tuple[float,
 
 
 def _parse_track(items: list[str], ids: tuple[str, ...], dirs: tuple[str | None, ...]) -> list[tuple[int, int]]:
-    from twin.cli import fail
+    from twin.errors import fail
 
     out = []
     for item in items:
@@ -208,7 +208,7 @@ def register(app: typer.Typer) -> None:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         from planner.fdsp import FDSPPlanner, StateFileError, evolve, load_state, with_chance_of_failure
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.scenario import load
 
         if episodes < 1:

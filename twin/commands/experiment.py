@@ -24,7 +24,7 @@ def register(app: typer.Typer) -> None:
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     ) -> None:
         """Run every unfinished episode of a sweep; write logs/<name>/<episode>/, results.csv/.parquet, plots."""
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.experiment import BackendError, load_sweep, run_sweep
 
         if backend not in ("local", "ray"):

@@ -30,7 +30,7 @@ def register(app: typer.Typer) -> None:
         """Optimise the utility weights for T and S with PSO-Pareto; write the front, plots and a report."""
         from pathlib import Path
 
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.scenario import load
 
         if planner not in WEIGHTED_PLANNERS:
@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
                                    workers=workers, runs=runs, compare=compare)
         except NotApplicable as exc:
             fail(f"{sc.name}: {planner} not applicable: {exc}")
-        from twin.cli import console
+        from twin.show import console
 
         console.print(f"Pareto set: {summary['front_size']} solutions, T {summary['t_range'][0]:.1f}-"
                       f"{summary['t_range'][1]:.1f} s, S {summary['s_range'][0]:.3f}-{summary['s_range'][1]:.3f}; "
@@ -123,7 +123,7 @@ def run_optimize(sc, planner_id: str, *, population: int, iterations: int, seed:
             nsga = nsga2(objective, population=population, evaluations=budget, seed=seed,
                          callback=lambda snap: progress.update(bar2, completed=snap.evaluations))
     if len(pso.archive) == 0:
-        from twin.cli import fail
+        from twin.errors import fail
 
         fail(f"{sc.name}: no feasible weights found in {budget} evaluations")
     # HV scale: ideal and nadir of the union of the final fronts, reference point (1.1, 1.1).

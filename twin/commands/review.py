@@ -36,7 +36,7 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
         from rich.table import Table
 
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.review import notes as notes_mod
         from twin.review.log import ReviewError, read_run
         from twin.review.report import build, terminal_summary
@@ -86,7 +86,7 @@ def register(app: typer.Typer) -> None:
         from rich.progress import Progress
         from rich.table import Table
 
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.review.compare import COLUMNS, _fmt, compare, find_runs, group_means
         from twin.review.log import ReviewError
 
@@ -132,7 +132,7 @@ def register(app: typer.Typer) -> None:
         print_only: bool = typer.Option(False, "--print", help="Only print the commands, open nothing."),
     ) -> None:
         """Open the run's Rerun recording (or print how to, without a display)."""
-        from twin.cli import fail
+        from twin.errors import fail
 
         folder = run if run.is_dir() else run.parent
         if not run.exists():

@@ -24,24 +24,34 @@ def register(app: typer.Typer) -> None:
         bus: str = typer.Option("virtual", "--bus", help="CAN bus: virtual, udp_multicast or socketcan."),
         channel: str | None = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
         external_emulator: bool = typer.Option(False, "--external-emulator",
-                                               help="Use a screwdriver emulator running as its own process."),
+                                               help="Use a screwdriver emulator running as its own process "
+                                                    "(udp_multicast or socketcan bus)."),
+        emulator_timeout: float = typer.Option(10.0, "--emulator-timeout",
+                                               help="With --external-emulator: seconds to wait for the emulator's "
+                                                    "first heartbeat before refusing to run."),
         no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
-        from twin.cli import fail
+        from twin import options
+        from twin.errors import fail
         from twin.runner import parse_params, run_twin
 
         if plan is not None and planner not in (None, "fixed-plan-v1"):
             fail("--plan and --planner: give one of them (a plan runs with fixed-plan-v1)")
-        if mode not in (None, "parallel", "sequential"):
-            fail(f"--mode: expected parallel or sequential, got {mode!r}")
-        if bus not in ("virtual", "udp_multicast", "socketcan"):
-            fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
-        if horizon is not None and horizon < 1:
-            fail(f"--horizon: must be >= 1, got {horizon}")
+        options.mode(mode)
+        bus, channel = options.bus(bus, channel, external_emulator)
+        if horizon is not None:
+            options.horizon(horizon)
+        if seed is not None:
+            options.seed(seed)
+        if predictor is not None:
+            options.predictor(predictor)
+        options.max_sim_time(max_sim_time)
+        options.emulator_timeout(emulator_timeout)
         run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
+                 emulator_timeout=emulator_timeout,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)

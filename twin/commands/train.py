@@ -27,7 +27,7 @@ def register(app: typer.Typer) -> None:
                                     "gives bit-identical weights run to run; the small CNN gains little from more."),
     ) -> None:
         """Train the CNN human-behaviour predictor (000 Sec. III-B) on the human FMU's stand-by moves."""
-        from twin.cli import fail
+        from twin.errors import fail
 
         if samples < 200:
             fail(f"--samples: must be >= 200, got {samples}")

@@ -11,12 +11,13 @@ import os
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
+from hrc_errors import UserError
 from twin.experiment.episode import run_episode
 
 RAY_HINT = "pip install 'hrc-twin[ray]'"
 
 
-class BackendError(Exception):
+class BackendError(UserError):
     """A backend cannot be used (missing package, unreachable cluster): one line for the user."""
 
 

@@ -18,13 +18,15 @@ from typing import Any
 
 import numpy as np
 
+from hrc_errors import UserError
+
 RUN_FILE = "run.mcap"
 REQUIRED_TOPICS = ("/events", "/kpi")
 KPI_FIELDS = ("separation_m", "protective_distance_m", "stop_distance_m", "safety_range_m", "speed_override",
               "tcp_speed", "hand_speed")
 
 
-class ReviewError(Exception):
+class ReviewError(UserError):
     """A run folder or log that cannot be reviewed; the message is one line."""
 
 
