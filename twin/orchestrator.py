@@ -203,6 +203,8 @@ class Twin:
 
         ``progress(t, estimate)`` is called about once per simulated second.
         """
+        from twin.runfolder import DiskFull, is_disk_full, signals_held
+
         interrupted = False
         reason = "finished"
         previous = signal.getsignal(signal.SIGTERM)
@@ -211,26 +213,44 @@ class Twin:
         except ValueError:  # not the main thread
             previous = None
         setup0 = time.perf_counter()
-        self._open_logs()
-        self._estimate_s = self._estimate()
-        # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
-        # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
-        self.setup_s = time.perf_counter() - setup0
-        wall0 = time.perf_counter()
+        wall0 = setup0
+        # Everything from the first file opened is inside the try: an interrupt while the logs open still
+        # closes what was opened and writes a summary marked interrupted.
         try:
+            self._open_logs()
+            self._estimate_s = self._estimate()
+            # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
+            # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
+            self.setup_s = time.perf_counter() - setup0
+            wall0 = time.perf_counter()
             reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
             reason = "interrupted"
         except BaseException as exc:
             interrupted = True
-            reason = f"error: {type(exc).__name__}: {exc}"
-            self._finish(wall0, interrupted, reason)
+            full = is_disk_full(exc)
+            reason = (f"incomplete: disk full ({getattr(exc, 'strerror', None) or exc})" if full
+                      else f"error: {type(exc).__name__}: {exc}")
+            with signals_held():
+                try:
+                    self._finish(wall0, interrupted, reason)
+                except OSError as exc2:
+                    if not (full and is_disk_full(exc2)):
+                        raise
+            if full:
+                raise DiskFull(f"disk full while recording ({getattr(exc, 'strerror', None) or exc}); what was "
+                               "written stays readable, the summary is marked incomplete") from None
             raise
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
-        return self._finish(wall0, interrupted, reason)
+        with signals_held():
+            summary = self._finish(wall0, interrupted, reason)
+        if getattr(self, "_disk_full", None) is not None:
+            raise DiskFull(f"disk full while closing the logs ({self._disk_full.strerror or self._disk_full}); what "
+                           "was written stays readable, the summary is marked incomplete")
+        return summary
 
     def _loop(self, progress) -> str:
         h = self.h
@@ -570,22 +590,59 @@ class Twin:
 
     # -- recording ---------------------------------------------------------------------------
     def _open_logs(self) -> None:
-        if not (self.cfg.logging and self.out_dir):
+        if not self.out_dir:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._reserve_summary()
+        if not self.cfg.logging:
             return
         from twin.cell.description import URDF
         from twin.recorder import Recorder
         from twin.recorder.mcap_sink import McapSink
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
         positions = {t.id: t.position for t in self.product.tasks}
-        sinks = [McapSink(self.out_dir / "run.mcap", positions)]
+        # Each sink joins the recorder as soon as it exists, so whatever was opened gets closed.
+        self.recorder = Recorder([])
+        self.recorder.sinks.append(McapSink(self.out_dir / "run.mcap", positions))
         if self.cfg.rerun:
             from twin.recorder.rerun_sink import RerunSink
 
-            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
-        self.recorder = Recorder(sinks)
+            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
+
+    # Room kept in summary.json from the start, so a disk that fills up still gets a summary marked incomplete.
+    SUMMARY_RESERVE = 64 * 1024
+
+    def _reserve_summary(self) -> None:
+        placeholder = json.dumps({"run_id": self.run_id, "scenario": self.scenario.name, "finished": False,
+                                  "interrupted": True, "incomplete": True, "end_reason": "running"})
+        (self.out_dir / "summary.json").write_text(placeholder + " " * (self.SUMMARY_RESERVE - len(placeholder)))
+
+    def _write_summary(self, summary: dict[str, Any]) -> None:
+        """summary.json via a temporary file; on a full disk, a compact summary in the reserved room."""
+        from twin.runfolder import is_disk_full
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        final = self.out_dir / "summary.json"
+        tmp = self.out_dir / "summary.json.tmp"
+        try:
+            tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
+            tmp.replace(final)
+            return
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            if not (is_disk_full(exc) and final.exists()):
+                raise
+        compact = {k: v for k, v in summary.items() if not isinstance(v, (list, dict))}
+        compact["incomplete"] = True
+        text = json.dumps(compact).encode()
+        if len(text) > final.stat().st_size:
+            text = json.dumps({k: summary.get(k) for k in ("run_id", "scenario", "planner", "seed", "end_reason")}
+                              | {"incomplete": True, "finished": False}).encode()
+        with final.open("r+b") as fh:  # overwrites blocks it already holds: no new space needed
+            fh.write(text)
+            fh.truncate(len(text))
 
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
@@ -631,28 +688,43 @@ class Twin:
             extra={"run_id": self.run_id, "mode": self.product.cell.mode, "setup_s": round(self.setup_s, 6),
                    "can_stats": dict(getattr(self.driver, "stats", {}) or {})},
         )
+        from twin.runfolder import is_disk_full
+
+        if reason.startswith("incomplete"):
+            summary["incomplete"] = True
         try:
             if self.recorder is not None:
                 t_end = _clock(self.metrics.steps, self.h)
-                self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
-                # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
-                # deterministic; what depends on the wall clock goes into a metadata record of its own.
-                self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
-                self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
-                self.recorder.close()
+                try:
+                    self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
+                    # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
+                    # deterministic; what depends on the wall clock goes into a metadata record of its own.
+                    self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
+                    self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
+                finally:
+                    self.recorder.close()
+        except OSError as exc:
+            if not is_disk_full(exc):
+                raise
+            summary["incomplete"] = True
+            if not reason.startswith("incomplete"):
+                summary["end_reason"] = f"incomplete: disk full while closing the logs ({exc.strerror or exc})"
+            self._disk_full = exc
         finally:
             if getattr(self, "can_log", None) is not None:
-                self.can_log.close()
+                try:
+                    self.can_log.close()
+                except OSError as exc:
+                    if not is_disk_full(exc):
+                        raise
+                    summary["incomplete"] = True
             for bus in (self.bus, self.emu_bus):
                 if bus is not None:
                     bus.shutdown()
             if hasattr(self.human, "terminate"):
                 self.human.terminate()
             if self.out_dir is not None:
-                self.out_dir.mkdir(parents=True, exist_ok=True)
-                tmp = self.out_dir / "summary.json.tmp"
-                tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
-                tmp.replace(self.out_dir / "summary.json")
+                self._write_summary(summary)
         self._summary = summary
         return summary
 

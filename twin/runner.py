@@ -62,36 +62,51 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
     return sc, cfg
 
 
-def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
+def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> dict[str, Any]:
+    """Run the twin into its run folder (see twin/runfolder.py for the contract)."""
     from twin.errors import fail
     from twin.orchestrator import EmulatorUnavailable, Twin, TwinError
+    from twin.runfolder import DiskFull, RunFolder, safe_name, signals_held, sigterm_as_interrupt
 
     console = Console(stderr=True)
     sc, cfg = resolve_config(scenario, **kw)
-    run_id = f"{sc.name}-{cfg.planner}-s{cfg.seed}"
+    run_id = safe_name(f"{sc.name}-{cfg.planner}-s{cfg.seed}")
     out_dir = Path(out) if out else REPO_LOGS / run_id
     from planner.plan_file import PlanError
 
-    try:
-        twin = Twin(sc, cfg, out_dir=out_dir, run_id=run_id)
-    except EmulatorUnavailable:
-        raise
-    except TwinError as exc:
-        fail(f"{sc.path}: {exc}")
-    except PlanError as exc:
-        fail(str(exc))
-    if quiet:
-        summary = twin.run()
-    else:
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"),
-                      TimeElapsedColumn(), console=console, transient=False) as bar:
-            job = bar.add_task(f"{sc.name} / {cfg.planner}", total=100.0, status="")
+    # SIGTERM reads as Ctrl-C from the first instant: an interrupt before the run starts leaves no folder
+    # (and any earlier run as it was); one after it leaves the run's files, closed, with a summary.
+    with sigterm_as_interrupt(), RunFolder(out_dir, overwrite=overwrite) as folder:
+        try:
+            twin = Twin(sc, cfg, out_dir=folder.tmp, run_id=run_id)
+        except EmulatorUnavailable:
+            raise
+        except TwinError as exc:
+            fail(f"{sc.path}: {exc}")
+        except PlanError as exc:
+            fail(str(exc))
+        try:
+            if quiet:
+                summary = twin.run()
+            else:
+                with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                              TextColumn("{task.fields[status]}"), TimeElapsedColumn(), console=console,
+                              transient=False) as bar:
+                    job = bar.add_task(f"{sc.name} / {cfg.planner}", total=100.0, status="")
 
-            def progress(t: float, estimate: float) -> None:
-                bar.update(job, completed=min(99.0, 100.0 * t / estimate), status=f"sim {t:6.1f} s")
+                    def progress(t: float, estimate: float) -> None:
+                        bar.update(job, completed=min(99.0, 100.0 * t / estimate), status=f"sim {t:6.1f} s")
 
-            summary = twin.run(progress)
-            bar.update(job, completed=100.0, status=f"sim {summary['sim_time_s']:.1f} s")
+                    summary = twin.run(progress)
+                    bar.update(job, completed=100.0, status=f"sim {summary['sim_time_s']:.1f} s")
+        except DiskFull as exc:
+            with signals_held():
+                folder.commit()
+            raise DiskFull(f"{out_dir}: {exc}") from None
+        finally:
+            with signals_held():
+                if not folder.committed and any(folder.tmp.iterdir()):
+                    folder.commit()  # finished, interrupted or failed: the summary says which
     print_summary(summary, out_dir)
     if summary["interrupted"]:
         import typer

@@ -123,7 +123,8 @@ def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
                              "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
-    while not (out / "run.mcap").exists() and time.time() < deadline:
+    # The run writes into a temporary sibling (.run.tmp-PID) and moves it into place when it ends.
+    while not list(tmp_path.glob(".run.tmp-*/run.mcap")) and time.time() < deadline:
         time.sleep(0.2)
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)

@@ -15,7 +15,10 @@ def register(app: typer.Typer) -> None:
         plan: Path | None = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
         predictor: str | None = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
         seed: int | None = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
-        out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/)."),
+        out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/); the only way "
+                                        "to write elsewhere."),
+        overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder whole "
+                                       "(without it an existing folder is refused and left as it is)."),
         mode: str | None = typer.Option(None, "--mode", help="parallel or sequential (default: the scenario's)."),
         horizon: int | None = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
         param: list[str] = typer.Option([], "--param", "-P",
@@ -52,6 +55,7 @@ def register(app: typer.Typer) -> None:
         options.max_sim_time(max_sim_time)
         options.emulator_timeout(emulator_timeout)
         run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+                 overwrite=overwrite,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  emulator_timeout=emulator_timeout,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)
