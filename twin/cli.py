@@ -178,8 +178,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.exit_code) or 2
     except BrokenPipeError:  # `twin ... | head`: the reader left; nothing more to say
         return 0
-    # Without standalone mode the CLI library returns Ctrl-C and Exit(n) as a value rather than exiting.
-    return rc if isinstance(rc, int) else 0
+    # Without standalone mode the CLI library returns Ctrl-C (as 130) and Exit(n) as a value rather than exiting.
+    rc = rc if isinstance(rc, int) else 0
+    if rc == 130:
+        print("twin: interrupted", file=sys.stderr)
+    return rc
 
 
 if __name__ == "__main__":

@@ -111,6 +111,7 @@ def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> 
     if summary["interrupted"]:
         import typer
 
+
         raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
     return summary
 

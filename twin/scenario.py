@@ -259,9 +259,8 @@ def resolve(name_or_path: str | Path) -> Path:
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
         return p
-    shipped = SCENARIO_DIR / f"{name_or_path}.toml"
-    if shipped.exists():
-        return shipped
+    if str(name_or_path) in shipped_names():  # a bare name only: "../x" is not a shipped scenario
+        return SCENARIO_DIR / f"{name_or_path}.toml"
     known = ", ".join(shipped_names())
     raise ScenarioError([f"{name_or_path}: scenario: no such file or shipped scenario (shipped: {known})"])
 

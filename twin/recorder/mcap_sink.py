@@ -32,6 +32,54 @@ from mcap_protobuf.schema import register_schema
 
 from twin.events import CanFrame, DecisionMade, Frame, Record
 
+
+class _RecordFile:
+    """The MCAP's file, unbuffered: the writer hands it whole records, so after each successful ``write``
+    the file ends on a record boundary. When a write fails (a full disk) the file is cut back to the last
+    boundary and, on close, ends with DataEnd + Footer + magic: the records written before stay readable."""
+
+    def __init__(self, path: Path):
+        self._raw = open(path, "wb", buffering=0)  # noqa: SIM115 - closed by close()
+        self.good = 0
+        self.failed: OSError | None = None
+
+    def write(self, data: bytes) -> int:
+        if self.failed is not None:
+            raise self.failed
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[self._raw.write(view):]
+        except OSError as exc:
+            self.failed = exc
+            self._raw.truncate(self.good)
+            self._raw.seek(self.good)
+            raise
+        self.good = self._raw.tell()
+        return len(data)
+
+    def tell(self) -> int:
+        return self._raw.tell()
+
+    def flush(self) -> None:
+        pass
+
+    def seal(self) -> None:
+        """After a failed write: end the file where the last whole record ended (a summary-less MCAP)."""
+        from mcap.data_stream import RecordBuilder
+        from mcap.records import DataEnd, Footer
+
+        b = RecordBuilder()
+        DataEnd(0).write(b)
+        Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(b)
+        try:
+            self._raw.write(b.end() + b"\x89MCAP0\r\n")
+        except OSError:
+            self._raw.truncate(self.good)
+
+    def close(self) -> None:
+        self._raw.close()
+
 WORLD = "world"
 STATE_COLOURS = {
     "pending": (0.1, 0.1, 0.1, 1.0),
@@ -70,7 +118,7 @@ class McapSink:
     def __init__(self, path: Path, task_positions: dict[str, tuple[float, float, float]], *,
                  task_radius: float = 0.006):
         self.path = Path(path)
-        self._fh = open(self.path, "wb")
+        self._fh = _RecordFile(self.path)
         self.writer = Writer(self._fh, compression=CompressionType.ZSTD, chunk_size=512 * 1024)
         self.writer.start(profile="", library="hrc-twin")
         self.channels: dict[str, int] = {}
@@ -208,5 +256,8 @@ class McapSink:
         self._closed = True
         try:
             self.writer.finish()
+        except OSError:
+            self._fh.seal()
+            raise
         finally:
             self._fh.close()

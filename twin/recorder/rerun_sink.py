@@ -17,10 +17,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rerun as rr
-import rerun.urdf as rru
 
-from twin.events import CanFrame, DecisionMade, Frame, ProtectiveStop, Record, SafetyViolation
+# The SDK's own log lines (e.g. a full disk, once per write) would break the one-line error the twin prints
+# for the same failure; RUST_LOG set by the user still wins.
+os.environ.setdefault("RUST_LOG", "off")
+import rerun as rr  # noqa: E402
+import rerun.urdf as rru  # noqa: E402
+
+from twin.events import CanFrame, DecisionMade, Frame, ProtectiveStop, Record, SafetyViolation  # noqa: E402
 from twin.recorder.blueprint import blueprint
 
 STATE_COLOURS = {
