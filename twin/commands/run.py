@@ -15,7 +15,10 @@ def register(app: typer.Typer) -> None:
         plan: Path | None = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
         predictor: str | None = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
         seed: int | None = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
-        out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/)."),
+        out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/); the only way "
+                                        "to write elsewhere."),
+        overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing run folder whole "
+                                       "(without it an existing folder is refused and left as it is)."),
         mode: str | None = typer.Option(None, "--mode", help="parallel or sequential (default: the scenario's)."),
         horizon: int | None = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
         param: list[str] = typer.Option([], "--param", "-P",
@@ -24,7 +27,11 @@ def register(app: typer.Typer) -> None:
         bus: str = typer.Option("virtual", "--bus", help="CAN bus: virtual, udp_multicast or socketcan."),
         channel: str | None = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
         external_emulator: bool = typer.Option(False, "--external-emulator",
-                                               help="Use a screwdriver emulator running as its own process."),
+                                               help="Use a screwdriver emulator running as its own process "
+                                                    "(udp_multicast or socketcan bus)."),
+        emulator_timeout: float = typer.Option(10.0, "--emulator-timeout",
+                                               help="With --external-emulator: seconds to wait for the emulator's "
+                                                    "first heartbeat before refusing to run."),
         no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
@@ -36,22 +43,29 @@ def register(app: typer.Typer) -> None:
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
-        from twin.cli import fail
+        from twin import options
+        from twin.errors import fail
         from twin.runner import parse_params, run_twin
 
         if plan is not None and planner not in (None, "fixed-plan-v1"):
             fail("--plan and --planner: give one of them (a plan runs with fixed-plan-v1)")
-        if mode not in (None, "parallel", "sequential"):
-            fail(f"--mode: expected parallel or sequential, got {mode!r}")
-        if bus not in ("virtual", "udp_multicast", "socketcan"):
-            fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
-        if horizon is not None and horizon < 1:
-            fail(f"--horizon: must be >= 1, got {horizon}")
+        options.mode(mode)
+        bus, channel = options.bus(bus, channel, external_emulator)
+        if horizon is not None:
+            options.horizon(horizon)
+        if seed is not None:
+            options.seed(seed)
+        if predictor is not None:
+            options.predictor(predictor)
+        options.max_sim_time(max_sim_time)
+        options.emulator_timeout(emulator_timeout)
         if not watchdog > 0:
             fail(f"--watchdog: must be > 0 s, got {watchdog}")
         if failure_cap < 1:
             fail(f"--failure-cap: must be >= 1, got {failure_cap}")
         run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+                 overwrite=overwrite,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
+                 emulator_timeout=emulator_timeout,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet,
                  watchdog_s=watchdog, failure_cap=failure_cap)
