@@ -60,6 +60,7 @@ from planner.registry import make as make_planner
 from planner.rules import Violation, ViolationKind
 from twin import events as ev
 from twin import watchdog as wd
+from twin.errors import UserError
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig
 from twin.scenario import Scenario
@@ -81,6 +82,7 @@ class TwinConfig:
     bus: str = "virtual"
     bus_channel: str = "hrc-twin-screwdriver"
     external_emulator: bool = False
+    emulator_timeout_s: float = 10.0  # how long to wait for an external emulator's first heartbeat
     # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
     # exactly when the screwdriver emulator runs as its own, real-time process.
     realtime: bool | None = None
@@ -92,8 +94,12 @@ class TwinConfig:
     failure_cap: int = rules.DEFAULT_FAILURE_CAP
 
 
-class TwinError(Exception):
-    """A run cannot start (bad scenario for the cell, unreachable task...)."""
+class TwinError(UserError):
+    """A run cannot start (bad scenario for the cell, unreachable task, no emulator...)."""
+
+
+class EmulatorUnavailable(TwinError):
+    """``--external-emulator``: no emulator answers on the bus (the message names the bus and the fix)."""
 
 
 @dataclass
@@ -163,6 +169,9 @@ class Twin:
         from drivers.screwdriver.bus import open_bus
         from drivers.screwdriver.driver import ScrewdriverDriver
 
+        if self.cfg.external_emulator and self.cfg.bus == "virtual":
+            raise EmulatorUnavailable("--external-emulator: the virtual bus lives inside this process, so no other process "
+                            "can reach it; use --bus udp_multicast or --bus socketcan")
         self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
         self.emulator = None
         self.emu_bus = None
@@ -173,6 +182,18 @@ class Twin:
             # Idle status every 100 ms (10 ms while loosening): the same information, a tenth of the frames.
             self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed), idle_status_period_s=0.1)
         self.driver = ScrewdriverDriver(self.bus)
+        if self.cfg.external_emulator:
+            self._await_emulator()
+
+    def _await_emulator(self) -> None:
+        """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
+        if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
+            self.bus.shutdown()
+            self.human.terminate()
+            raise EmulatorUnavailable(
+                f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
+                f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
+                f"with `python -m drivers.screwdriver.emulator --bus {self.cfg.bus} --channel {self.cfg.bus_channel}`")
 
     def _make_predictor(self):
         if self.cfg.predictor in (None, "", "none"):
@@ -187,6 +208,8 @@ class Twin:
 
         ``progress(t, estimate)`` is called about once per simulated second.
         """
+        from twin.runfolder import DiskFull, is_disk_full, signals_held
+
         interrupted = False
         reason = "finished"
         previous = signal.getsignal(signal.SIGTERM)
@@ -195,26 +218,44 @@ class Twin:
         except ValueError:  # not the main thread
             previous = None
         setup0 = time.perf_counter()
-        self._open_logs()
-        self._estimate_s = self._estimate()
-        # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
-        # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
-        self.setup_s = time.perf_counter() - setup0
-        wall0 = time.perf_counter()
+        wall0 = setup0
+        # Everything from the first file opened is inside the try: an interrupt while the logs open still
+        # closes what was opened and writes a summary marked interrupted.
         try:
+            self._open_logs()
+            self._estimate_s = self._estimate()
+            # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
+            # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
+            self.setup_s = time.perf_counter() - setup0
+            wall0 = time.perf_counter()
             reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
             reason = "interrupted"
         except BaseException as exc:
             interrupted = True
-            reason = f"error: {type(exc).__name__}: {exc}"
-            self._finish(wall0, interrupted, reason)
+            full = is_disk_full(exc)
+            reason = (f"incomplete: disk full ({getattr(exc, 'strerror', None) or exc})" if full
+                      else f"error: {type(exc).__name__}: {exc}")
+            with signals_held():
+                try:
+                    self._finish(wall0, interrupted, reason)
+                except OSError as exc2:
+                    if not (full and is_disk_full(exc2)):
+                        raise
+            if full:
+                raise DiskFull(f"disk full while recording ({getattr(exc, 'strerror', None) or exc}); what was "
+                               "written stays readable, the summary is marked incomplete") from None
             raise
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
-        return self._finish(wall0, interrupted, reason)
+        with signals_held():
+            summary = self._finish(wall0, interrupted, reason)
+        if getattr(self, "_disk_full", None) is not None:
+            raise DiskFull(f"disk full while closing the logs ({self._disk_full.strerror or self._disk_full}); what "
+                           "was written stays readable, the summary is marked incomplete")
+        return summary
 
     def _loop(self, progress) -> str:
         h = self.h
@@ -605,22 +646,59 @@ class Twin:
 
     # -- recording ---------------------------------------------------------------------------
     def _open_logs(self) -> None:
-        if not (self.cfg.logging and self.out_dir):
+        if not self.out_dir:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._reserve_summary()
+        if not self.cfg.logging:
             return
         from twin.cell.description import URDF
         from twin.recorder import Recorder
         from twin.recorder.mcap_sink import McapSink
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
         positions = {t.id: t.position for t in self.product.tasks}
-        sinks = [McapSink(self.out_dir / "run.mcap", positions)]
+        # Each sink joins the recorder as soon as it exists, so whatever was opened gets closed.
+        self.recorder = Recorder([])
+        self.recorder.sinks.append(McapSink(self.out_dir / "run.mcap", positions))
         if self.cfg.rerun:
             from twin.recorder.rerun_sink import RerunSink
 
-            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
-        self.recorder = Recorder(sinks)
+            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
+
+    # Room kept in summary.json from the start, so a disk that fills up still gets a summary marked incomplete.
+    SUMMARY_RESERVE = 64 * 1024
+
+    def _reserve_summary(self) -> None:
+        placeholder = json.dumps({"run_id": self.run_id, "scenario": self.scenario.name, "finished": False,
+                                  "interrupted": True, "incomplete": True, "end_reason": "running"})
+        (self.out_dir / "summary.json").write_text(placeholder + " " * (self.SUMMARY_RESERVE - len(placeholder)))
+
+    def _write_summary(self, summary: dict[str, Any]) -> None:
+        """summary.json via a temporary file; on a full disk, a compact summary in the reserved room."""
+        from twin.runfolder import is_disk_full
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        final = self.out_dir / "summary.json"
+        tmp = self.out_dir / "summary.json.tmp"
+        try:
+            tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
+            tmp.replace(final)
+            return
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            if not (is_disk_full(exc) and final.exists()):
+                raise
+        compact = {k: v for k, v in summary.items() if not isinstance(v, (list, dict))}
+        compact["incomplete"] = True
+        text = json.dumps(compact).encode()
+        if len(text) > final.stat().st_size:
+            text = json.dumps({k: summary.get(k) for k in ("run_id", "scenario", "planner", "seed", "end_reason")}
+                              | {"incomplete": True, "finished": False}).encode()
+        with final.open("r+b") as fh:  # overwrites blocks it already holds: no new space needed
+            fh.write(text)
+            fh.truncate(len(text))
 
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
@@ -669,28 +747,43 @@ class Twin:
                    if hasattr(self, "cap") else [],
                    "deadlock": getattr(self, "deadlock", None)},
         )
+        from twin.runfolder import is_disk_full
+
+        if reason.startswith("incomplete"):
+            summary["incomplete"] = True
         try:
             if self.recorder is not None:
                 t_end = _clock(self.metrics.steps, self.h)
-                self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
-                # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
-                # deterministic; what depends on the wall clock goes into a metadata record of its own.
-                self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
-                self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
-                self.recorder.close()
+                try:
+                    self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
+                    # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
+                    # deterministic; what depends on the wall clock goes into a metadata record of its own.
+                    self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
+                    self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
+                finally:
+                    self.recorder.close()
+        except OSError as exc:
+            if not is_disk_full(exc):
+                raise
+            summary["incomplete"] = True
+            if not reason.startswith("incomplete"):
+                summary["end_reason"] = f"incomplete: disk full while closing the logs ({exc.strerror or exc})"
+            self._disk_full = exc
         finally:
             if getattr(self, "can_log", None) is not None:
-                self.can_log.close()
+                try:
+                    self.can_log.close()
+                except OSError as exc:
+                    if not is_disk_full(exc):
+                        raise
+                    summary["incomplete"] = True
             for bus in (self.bus, self.emu_bus):
                 if bus is not None:
                     bus.shutdown()
             if hasattr(self.human, "terminate"):
                 self.human.terminate()
             if self.out_dir is not None:
-                self.out_dir.mkdir(parents=True, exist_ok=True)
-                tmp = self.out_dir / "summary.json.tmp"
-                tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
-                tmp.replace(self.out_dir / "summary.json")
+                self._write_summary(summary)
         self._summary = summary
         return summary
 

@@ -43,6 +43,7 @@ import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
+from hrc_errors import UserError
 from planner import rules
 from planner.domain import Product, Task, Worker
 
@@ -85,7 +86,7 @@ _KEY_ALIASES = {
 C_MIN = sum(min(levels.values()) for levels in COMPLEXITY_LEVELS.values())
 
 
-class ModelError(ValueError):
+class ModelError(UserError, ValueError):
     """A task's complexity or strain rating names an unknown criterion or level."""
 
 
