@@ -90,7 +90,7 @@ class TaskFinished(Record):
 
 
 @dataclass(frozen=True)
-class TaskFailed(Record):
+class TaskFailedRecord(Record):
     kind: ClassVar[str] = "task_failed"
     level: ClassVar[int] = 3
     task: str
@@ -138,7 +138,7 @@ class SafetyViolation(Record):
 
 
 @dataclass(frozen=True)
-class TaskBlocked(Record):
+class TaskBlockedRecord(Record):
     """A (task, worker) pairing failed ``attempts`` times and is not admitted again; ``worker`` None: the task
     is given up (no worker may do it any more), with every task that depends on it."""
 

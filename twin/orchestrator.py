@@ -578,7 +578,7 @@ class Twin:
             self.fail_count[tid] = self.fail_count.get(tid, 0) + 1
             self.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))  # type: ignore[arg-type]
             reason = str(detail.get("reason", outcome))
-            self._emit(t, ev.TaskFailed(tid, worker, a.start_s, reason, detail))
+            self._emit(t, ev.TaskFailedRecord(tid, worker, a.start_s, reason, detail))
             self.planner.observe(PlannerTaskFailed(tid, worker, t, reason))  # type: ignore[arg-type]
             pair_blocked, task_blocked = self.cap.failed(tid, worker)
             if task_blocked:
@@ -587,7 +587,7 @@ class Twin:
                 self.remaining.append(tid)
             if pair_blocked:
                 who = None if task_blocked else worker
-                self._emit(t, ev.TaskBlocked(tid, who, self.cap.cap, reason))
+                self._emit(t, ev.TaskBlockedRecord(tid, who, self.cap.cap, reason))
                 self.planner.observe(PlannerTaskBlocked(tid, who, t, self.cap.cap, reason))  # type: ignore[arg-type]
 
     def _standby_reached(self, t: float, hout) -> None:

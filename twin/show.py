@@ -20,5 +20,5 @@ def print_evaluation(product, res, title: str) -> None:
     console.print(f"makespan T = {res.makespan_s:.2f} s   safety index S = {res.safety_index:.4f}   "
                   f"min separation = {res.min_separation_m:.3f} m   violations = {len(res.violations)}")
     for v in res.violations:
-        console.print(f"  [red]violation[/red] {v['kind']} at {v['t_s']:.2f} s: task {v['task']} "
-                      f"{v['worker']}: {v['detail']}")
+        console.print(f"  [red]violation[/red] {v.kind.value} at {v.t:.2f} s: task {v.task} "
+                      f"{v.worker}: {v.detail}")

@@ -19,7 +19,7 @@ import numpy as np
 
 from planner.domain import Task
 from planner.rules import draw_failure
-from twin.cell.task_executor import Outcome
+from twin.cell.task_executor import TaskOutcome
 
 # Loosening speed; the number of turns follows from the task's robot_time so the tool
 # phase lasts about that long (001 Table 6: 2 s for the cobot on a normal screw).
@@ -50,15 +50,15 @@ class ScrewdriverAction:
             self.driver.send_engage(task.id, task.condition, t)
         self.handle = self.driver.begin_unscrew(task.id, self.torque_limit, self.turns, t, speed_rpm=SPEED_RPM)
 
-    def step(self, t: float) -> Outcome | None:
+    def step(self, t: float) -> TaskOutcome | None:
         out = self.handle.outcome if self.handle is not None else None
         if out is None:
             return None
         detail = {"fault": out.fault.name.lower(), "peak_torque_nm": round(out.peak_torque_nm, 4),
                   "turns": round(out.turns, 4), "duration_s": round(out.duration_s, 4), "retries": out.retries}
         if out.ok:
-            return Outcome("done", "", detail)
-        return Outcome("failed", out.fault.name.lower() if out.fault.name != "NONE" else out.detail, detail)
+            return TaskOutcome("done", "", detail)
+        return TaskOutcome("failed", out.fault.name.lower() if out.fault.name != "NONE" else out.detail, detail)
 
 
 class PartRemoval:
@@ -72,8 +72,8 @@ class PartRemoval:
         self.end = t + task.robot_time
         self.fail, self.p = draw_failure(task, self.rng)  # 003 Sec. 4.4, the rule book's draw
 
-    def step(self, t: float) -> Outcome | None:
+    def step(self, t: float) -> TaskOutcome | None:
         if self.end is None or t < self.end - 1e-9:
             return None
         detail = {"chance_of_failure": round(self.p, 4)}
-        return Outcome("failed", "removal_failed", detail) if self.fail else Outcome("done", "", detail)
+        return TaskOutcome("failed", "removal_failed", detail) if self.fail else TaskOutcome("done", "", detail)

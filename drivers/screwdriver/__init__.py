@@ -21,7 +21,7 @@ _EXPORTS = {
     "DeviceState": "codec",
     "FaultCode": "codec",
     "DriverStats": "driver",
-    "Outcome": "driver",
+    "JobOutcome": "driver",
     "ScrewdriverDriver": "driver",
     "UnscrewHandle": "driver",
     "FaultInjection": "emulator",

@@ -29,7 +29,7 @@ BUS_KINDS = ("virtual", "udp_multicast", "socketcan")
 DEFAULT_CHANNELS = {"virtual": "sd0", "udp_multicast": "239.74.163.2", "socketcan": "vcan0"}
 DEFAULT_UDP_PORT = 43113
 
-Direction = Literal["tx", "rx"]
+FrameDirection = Literal["tx", "rx"]  # driver -> device or back (not codec.Direction, the tool turning)
 
 
 class BusConfigError(UserError, ValueError):
@@ -43,7 +43,7 @@ class FrameRecord:
     t: float
     id: int
     data: bytes
-    direction: Direction
+    direction: FrameDirection
 
     @property
     def arbitration_id(self) -> int:

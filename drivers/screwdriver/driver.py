@@ -52,14 +52,14 @@ from drivers.screwdriver.codec import (
     Status,
 )
 
-__all__ = ["DriverStats", "Outcome", "ScrewdriverDriver", "UnscrewHandle", "open_bus"]
+__all__ = ["DriverStats", "JobOutcome", "ScrewdriverDriver", "UnscrewHandle", "open_bus"]
 
 DEFAULT_SPEED_RPM = 200.0
 DEFAULT_TURNS = 6.0  # M4 x 0.7 through about 4 mm of thread
 
 
 @dataclass(frozen=True, slots=True)
-class Outcome:
+class JobOutcome:
     """How one unscrew ended.
 
     Attributes:
@@ -97,7 +97,7 @@ class UnscrewHandle:
     t_begin: float
     deadline: float
     command: dict
-    outcome: Outcome | None = None
+    outcome: JobOutcome | None = None
     acked: bool = False
     sends: int = 0
     retries: int = 0
@@ -273,7 +273,7 @@ class ScrewdriverDriver(FrameEndpoint):
         deadline_s: float | None = None,
         poll_s: float = 0.002,
         tick: Callable[[float], None] | None = None,
-    ) -> Outcome:
+    ) -> JobOutcome:
         """Unscrew and wait for the outcome; never blocks past the hard deadline.
 
         Args:
@@ -448,7 +448,7 @@ class ScrewdriverDriver(FrameEndpoint):
     def _finish(
         self, job: UnscrewHandle, status: Literal["done", "failed"], fault: FaultCode, detail: str, t: float
     ) -> None:
-        job.outcome = Outcome(
+        job.outcome = JobOutcome(
             screw_id=job.screw_id,
             status=status,
             fault=fault,

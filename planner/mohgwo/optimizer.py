@@ -35,6 +35,9 @@ import numpy as np
 
 from planner.mohgwo.encoding import Wolf, decode, random_wolf
 from planner.mohgwo.model import Model
+from planner.optim.pareto import dominates, nondominated_mask
+
+__all__ = ["Budget", "GridArchive", "dominates", "nondominated", "optimise", "step"]
 
 
 @dataclass(frozen=True)
@@ -55,24 +58,18 @@ class Budget:
         return self.population * (self.iterations + 1)
 
 
-def dominates(a: Sequence[float], b: Sequence[float]) -> bool:
-    """Pareto dominance for minimisation."""
-    return all(x <= y for x, y in zip(a, b, strict=True)) and any(x < y for x, y in zip(a, b, strict=True))
-
-
 def nondominated(wolves: Sequence[Wolf]) -> list[Wolf]:
-    """The non-dominated wolves, one per distinct objective vector, in input order."""
+    """The non-dominated wolves (``planner.optim.pareto.nondominated_mask``, 001 Eq. 14-16), one per distinct
+    objective vector, in input order."""
     if not wolves:
         return []
     f = np.round(np.array([w.minimised for w in wolves], dtype=float), 9)
-    le = (f[:, None, :] <= f[None, :, :]).all(axis=2)        # le[j, i]: j is no worse than i everywhere
-    lt = (f[:, None, :] < f[None, :, :]).any(axis=2)
-    dominated = (le & lt).any(axis=0)
+    keep = nondominated_mask(f)
     out: list[Wolf] = []
     seen: set[tuple[float, ...]] = set()
     for i, w in enumerate(wolves):
         key = tuple(f[i])
-        if dominated[i] or key in seen:
+        if not keep[i] or key in seen:
             continue
         seen.add(key)
         out.append(w)
@@ -89,8 +86,13 @@ def _roulette(weights: Sequence[float], rng: np.random.Generator) -> int:
     return len(weights) - 1
 
 
-class Archive:
-    """MOGWO's external archive with its hypercube grid (recomputed whenever the archive changes)."""
+class GridArchive:
+    """MOGWO's external archive with its adaptive hypercube grid (recomputed whenever the archive changes).
+
+    Unlike ``planner.optim.pareto.Archive`` (deterministic: drop from the most crowded cell), members
+    are deleted and leaders drawn by roulette over grid cells, as MOGWO prescribes; dominance is
+    ``planner.optim.pareto``'s.
+    """
 
     def __init__(self, budget: Budget, rng: np.random.Generator):
         self.budget = budget
@@ -215,7 +217,7 @@ def optimise(model: Model, budget: Budget = Budget(), seed: int = 0) -> list[Wol
         return []
     rng = np.random.default_rng(seed)
     pack = [random_wolf(model, rng) for _ in range(budget.population)]
-    archive = Archive(budget, rng)
+    archive = GridArchive(budget, rng)
     archive.add(pack)
     for it in range(budget.iterations):
         a = 2.0 - 2.0 * it / max(budget.iterations, 1)

@@ -40,7 +40,7 @@ def to_simplices(x: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Outcome:
+class WeightsOutcome:
     makespan_s: float
     safety_index: float
     feasible: bool
@@ -48,7 +48,7 @@ class Outcome:
 
 
 def evaluate_weights(product: Product, planner_id: str, x: np.ndarray, seed: int = 0,
-                     config: Mapping[str, Any] | None = None) -> Outcome:
+                     config: Mapping[str, Any] | None = None) -> WeightsOutcome:
     """One episode of ``planner_id`` with weights ``x``; see the module docstring."""
     from planner.evaluator import evaluate
 
@@ -56,11 +56,11 @@ def evaluate_weights(product: Product, planner_id: str, x: np.ndarray, seed: int
     planner = _planner(planner_id)
     planner.reset(product, cfg)
     res = evaluate(product, planner, planner_id=planner_id, seed=seed, record_latency=False)
-    bad = [v["kind"] for v in res.violations if v["kind"] in ("separation", "stalled", "invalid", "unsafe",
-                                                               "ability")]
+    # Infeasible: any broken rule of the cell (planner.rules), the separation included, or an unfinished run.
+    bad = [v.kind.value for v in res.violations]
     if not res.finished or bad:
-        return Outcome(res.makespan_s, res.safety_index, False, ",".join(bad) or "unfinished")
-    return Outcome(res.makespan_s, res.safety_index, True)
+        return WeightsOutcome(res.makespan_s, res.safety_index, False, ",".join(bad) or res.end_reason)
+    return WeightsOutcome(res.makespan_s, res.safety_index, True)
 
 
 _WORKER: dict[str, Any] = {}

@@ -25,7 +25,7 @@ from typing import Any
 
 from drivers.screwdriver import codec
 from drivers.screwdriver.bus import frame_logger, open_bus
-from drivers.screwdriver.driver import Outcome, ScrewdriverDriver
+from drivers.screwdriver.driver import JobOutcome, ScrewdriverDriver
 from drivers.screwdriver.emulator import FaultInjection, ScrewdriverEmulator
 from drivers.screwdriver.loosening import draw_screw
 
@@ -49,7 +49,7 @@ def rusted_screw_id(seed: int = SEED) -> str:
     )
 
 
-def _outcome(o: Outcome) -> dict[str, Any]:
+def _outcome(o: JobOutcome) -> dict[str, Any]:
     return {
         "status": o.status,
         "fault": o.fault.name,

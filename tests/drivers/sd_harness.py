@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import can
 
 from drivers.screwdriver.bus import open_bus
-from drivers.screwdriver.driver import Outcome, ScrewdriverDriver, UnscrewHandle
+from drivers.screwdriver.driver import JobOutcome, ScrewdriverDriver, UnscrewHandle
 from drivers.screwdriver.emulator import FaultInjection, ScrewdriverEmulator
 
 H = 0.01  # the twin's macro step
@@ -35,7 +35,7 @@ class Cell:
         self.driver.step(t)
         self.emulator.step(t)
 
-    def run(self, job: UnscrewHandle, t_max: float = 20.0, on_step: Callable[[Cell], None] | None = None) -> Outcome:
+    def run(self, job: UnscrewHandle, t_max: float = 20.0, on_step: Callable[[Cell], None] | None = None) -> JobOutcome:
         while job.outcome is None and self.t < t_max:
             self.step()
             if on_step is not None:
@@ -43,7 +43,7 @@ class Cell:
         assert job.outcome is not None, f"no outcome within {t_max} s"
         return job.outcome
 
-    def unscrew(self, screw_id: str = "s1", condition: str = "normal", **kw) -> Outcome:
+    def unscrew(self, screw_id: str = "s1", condition: str = "normal", **kw) -> JobOutcome:
         self.emulator.engage(screw_id, condition)
         on_step = kw.pop("on_step", None)
         t_max = kw.pop("t_max", 20.0)

@@ -10,7 +10,7 @@ import pytest
 from planner.domain import Task
 from twin.cell.kinematics import Kinematics
 from twin.cell.scene import Cell
-from twin.cell.task_executor import ExecutorStatus, Outcome, RobotTaskExecutor, TimedToolAction, ToolAction
+from twin.cell.task_executor import ExecutorStatus, RobotTaskExecutor, TaskOutcome, TimedToolAction, ToolAction
 from twin.scenario import load
 
 # Stated bounds: MuJoCo's tip within 1 mm of the commanded tip, joints within 1 mrad.
@@ -60,7 +60,7 @@ def test_whole_toybox_pass_without_contacts(toybox):
         # The first screw takes its full robot_time; the rest 1 s, to keep the test short.
         tool = TimedToolAction() if i == 0 else TimedToolAction(1.0)
         rep = _run_task(cell, kin, ex, task, tool)
-        assert rep["status"].outcome == Outcome("done"), task.id
+        assert rep["status"].outcome == TaskOutcome("done"), task.id
         assert rep["phases"] == ["approach", "descend", "tool", "retract", "done"]
         assert rep["contacts"] == set(), (task.id, rep["contacts"])
         assert rep["tcp"] < TCP_TRACKING_BOUND and rep["q"] < JOINT_TRACKING_BOUND
@@ -78,7 +78,7 @@ def test_whole_hdd_pass_without_contacts():
     cell, kin, ex = _setup(product)
     for task in product.tasks:  # file order respects the precedence
         rep = _run_task(cell, kin, ex, task, TimedToolAction(0.2))
-        assert rep["status"].outcome == Outcome("done"), task.id
+        assert rep["status"].outcome == TaskOutcome("done"), task.id
         assert rep["contacts"] == set(), (task.id, rep["contacts"])
         assert rep["tcp"] < TCP_TRACKING_BOUND and rep["tool_tcp"] < 5e-4
     assert all(cell.is_removed(t.id) for t in product.tasks)
@@ -92,15 +92,15 @@ class FailingTool:
     def start(self, task: Task, t: float) -> None:
         self.t0 = t
 
-    def step(self, t: float) -> Outcome | None:
-        return Outcome("failed", "screw head stripped") if t - self.t0 >= self.after else None
+    def step(self, t: float) -> TaskOutcome | None:
+        return TaskOutcome("failed", "screw head stripped") if t - self.t0 >= self.after else None
 
 
 def test_failed_tool_action_retracts_and_leaves_the_screw(toybox):
     cell, kin, ex = _setup(toybox)
     assert isinstance(FailingTool(0.5), ToolAction)
     rep = _run_task(cell, kin, ex, toybox.task("2"), FailingTool(0.5))
-    assert rep["status"] == ExecutorStatus("failed", "2", Outcome("failed", "screw head stripped"))
+    assert rep["status"] == ExecutorStatus("failed", "2", TaskOutcome("failed", "screw head stripped"))
     assert rep["phases"][-2:] == ["retract", "failed"]
     assert not cell.is_removed("2")
     assert rep["contacts"] == set()
@@ -119,7 +119,7 @@ def test_unreachable_task_is_reported_before_anything_moves(toybox):
     assert np.max(np.abs(cell.joint_positions() - q0)) < 1e-9
     # The executor takes the next task normally.
     rep = _run_task(cell, kin, ex, toybox.task("1"), TimedToolAction(0.2))
-    assert rep["status"].outcome == Outcome("done")
+    assert rep["status"].outcome == TaskOutcome("done")
 
 
 def test_busy_executor_refuses_a_second_task(toybox):
@@ -146,7 +146,7 @@ def test_random_moves_track_in_mujoco_without_contacts(toybox):
             worst_q = max(worst_q, float(np.max(np.abs(cell.joint_positions() - ref))))
             worst_tcp = max(worst_tcp, float(np.linalg.norm(cell.tcp_position() - kin.tcp_position(ref))))
             assert cell.contacts() == []
-        assert status.outcome == Outcome("done")
+        assert status.outcome == TaskOutcome("done")
         assert worst_tcp < TCP_TRACKING_BOUND and worst_q < JOINT_TRACKING_BOUND
         q = r.q
 
@@ -156,7 +156,7 @@ def test_safety_stop_mid_task_then_resume(toybox):
     task = toybox.task("5")
     log: list[np.ndarray] = []
     rep = _run_task(cell, kin, ex, task, TimedToolAction(0.5), override=lambda t: 0.0 if 1.0 <= t < 3.0 else 1.0, log=log)
-    assert rep["status"].outcome == Outcome("done")
+    assert rep["status"].outcome == TaskOutcome("done")
     assert rep["contacts"] == set() and rep["tcp"] < TCP_TRACKING_BOUND
     q = np.array(log)
     # Standing still for most of the stop (after the jerk-limited braking).

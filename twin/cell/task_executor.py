@@ -43,7 +43,7 @@ FINAL_PHASES = ("idle", "done", "failed", "unreachable")
 
 
 @dataclass(frozen=True, slots=True)
-class Outcome:
+class TaskOutcome:
     """How a robot task (or its tool action) ended."""
 
     status: Literal["done", "failed", "unreachable"]
@@ -59,7 +59,7 @@ class ToolAction(Protocol):
     def start(self, task: Task, t: float) -> None:
         """Begin working on ``task`` at simulated time ``t``."""
 
-    def step(self, t: float) -> Outcome | None:
+    def step(self, t: float) -> TaskOutcome | None:
         """One control cycle; ``None`` while working, else the outcome."""
 
 
@@ -77,11 +77,11 @@ class TimedToolAction:
     def start(self, task: Task, t: float) -> None:
         self._end = t + (task.robot_time if self.duration is None else self.duration)
 
-    def step(self, t: float) -> Outcome | None:
+    def step(self, t: float) -> TaskOutcome | None:
         if self._end is None:
-            return Outcome("failed", "tool action stepped before start")
+            return TaskOutcome("failed", "tool action stepped before start")
         # Half a microsecond of slack: t comes from an integer grid, the end from a sum.
-        return Outcome("done") if t >= self._end - 5e-7 else None
+        return TaskOutcome("done") if t >= self._end - 5e-7 else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,7 +90,7 @@ class ExecutorStatus:
 
     phase: Phase
     task: str | None
-    outcome: Outcome | None = None
+    outcome: TaskOutcome | None = None
 
     @property
     def busy(self) -> bool:
@@ -137,8 +137,8 @@ class RobotTaskExecutor:
         self._tool: ToolAction | None = None
         self._q_approach: np.ndarray | None = None
         self._line: np.ndarray | None = None
-        self._outcome: Outcome | None = None
-        self._tool_outcome: Outcome | None = None
+        self._outcome: TaskOutcome | None = None
+        self._tool_outcome: TaskOutcome | None = None
 
     @property
     def phase(self) -> Phase:
@@ -164,10 +164,10 @@ class RobotTaskExecutor:
         q_now = self.motion.last.q
         app = self.kin.solve_down(self.approach_point(task), q_now, seed=self.seed)
         if not app.ok:
-            return self._finish("unreachable", Outcome("unreachable", f"approach pose: IK {app.status}"))
+            return self._finish("unreachable", TaskOutcome("unreachable", f"approach pose: IK {app.status}"))
         status, line = self.kin.line(app.q, np.asarray(task.position, dtype=float))
         if status != "ok":
-            return self._finish("unreachable", Outcome("unreachable", f"descent to the task point: IK {status}"))
+            return self._finish("unreachable", TaskOutcome("unreachable", f"descent to the task point: IK {status}"))
         self._q_approach, self._line = app.q, line
         return self._begin_motion("approach", app.q)
 
@@ -182,11 +182,11 @@ class RobotTaskExecutor:
         """A joint move to ``goal`` (6,), or a straight TCP line through ``goal`` (K, 6)."""
         plan = self.motion.plan_path(goal) if goal.ndim == 2 else self.motion.plan(goal)
         if not plan.ok:
-            return self._finish("failed", Outcome("failed", f"{phase}: {plan.message}"))
+            return self._finish("failed", TaskOutcome("failed", f"{phase}: {plan.message}"))
         self._phase = phase
         return self.status
 
-    def _finish(self, phase: Phase, outcome: Outcome) -> ExecutorStatus:
+    def _finish(self, phase: Phase, outcome: TaskOutcome) -> ExecutorStatus:
         self._phase, self._outcome = phase, outcome
         self.cell.active_task = None
         return self.status
@@ -205,9 +205,9 @@ class RobotTaskExecutor:
                 self._tool.start(self._task, t)
                 return self.status
             if self._phase == "retract":
-                outcome = self._tool_outcome or Outcome("failed", "no tool outcome")
+                outcome = self._tool_outcome or TaskOutcome("failed", "no tool outcome")
                 return self._finish(outcome.status, outcome)
-            return self._finish("done", Outcome("done"))
+            return self._finish("done", TaskOutcome("done"))
         if self._phase == "tool":
             assert self._tool is not None and self._task is not None
             result = self._tool.step(t)
