@@ -7,7 +7,7 @@ FMU := fmus/build/human_motion.fmu
 FMU_SRC := $(wildcard fmus/human_motion/*.c fmus/human_motion/*.h fmus/human_motion/*.xml)
 export XDG_CONFIG_HOME ?= $(CURDIR)/.venv/xdg
 
-.PHONY: setup run test lint bench fmu clean constraints
+.PHONY: setup run test lint bench soak fmu clean constraints
 
 setup: $(STAMP) $(if $(wildcard fmus/build.py),$(FMU))
 
@@ -39,6 +39,11 @@ lint: setup
 
 bench: setup
 	$(BIN)/twin bench --all
+
+# Every planner on generated products, in the evaluator and the twin (long; not part of `make test`).
+SOAK_ARGS ?= --products 200 --seeds 2 --twin-products 30 -j 2
+soak: setup
+	$(BIN)/python benchmarks/soak.py $(SOAK_ARGS)
 
 constraints:
 	$(BIN)/pip freeze --exclude-editable | sed -e 's/^torch==.*/torch==2.13.0/' > constraints.txt
