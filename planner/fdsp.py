@@ -328,8 +328,13 @@ def load_state(path: str | Path, product: Product, model: FuzzyModel | None = No
         data = json.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise StateFileError(f"{p}: file: cannot read ({exc.strerror or exc})") from None
-    except json.JSONDecodeError as exc:
+    except UnicodeDecodeError as exc:
+        raise StateFileError(f"{p}: file: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                             f"{exc.start})") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise StateFileError(f"{p}: json: {exc}") from None
+    if not isinstance(data, dict):
+        raise StateFileError(f"{p}: expected a JSON object")
     return Learned.from_json(data, model, str(p))
 
 

@@ -78,8 +78,13 @@ def read(source: str | Path | Mapping[str, Any], product: Product | None = None)
             data = json.loads(Path(source).read_text(encoding="utf-8"))
         except OSError as exc:
             raise PlanError(f"{label}: file: cannot read ({exc.strerror or exc})") from None
+        except UnicodeDecodeError as exc:
+            raise PlanError(f"{label}: file: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                            f"{exc.start})") from None
         except json.JSONDecodeError as exc:
             raise PlanError(f"{label}: json: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+        except RecursionError:
+            raise PlanError(f"{label}: json: nested too deeply") from None
     if not isinstance(data, Mapping):
         raise PlanError(f"{label}: expected a JSON object")
     fmt = data.get("format", FORMAT)

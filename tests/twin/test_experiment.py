@@ -63,7 +63,8 @@ def test_bad_sweep_file_one_line_per_problem(tmp_path, capsys) -> None:
         """)
     assert main(["experiment", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert all(line.startswith(f"{bad}: ") for line in err), err
+    assert all(line.startswith(f"twin: {bad}: ") for line in err), err
+    err = [line.removeprefix("twin: ") for line in err]
     fields = [line.split(": ")[1] for line in err]
     for fld in ("colour", "name", "engine", "planners[1]", "planners[2]", "seeds", "scenarios[1]",
                 "grid.horizon[0]", "grid.predictor[0]", "grid.speed"):

@@ -22,6 +22,8 @@ def register(app: typer.Typer) -> None:
         no_plots: bool = typer.Option(False, "--no-plots", help="Skip the KPI plots."),
         as_json: bool = typer.Option(False, "--json", help="Print a JSON report instead of the table."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+        max_episodes: int | None = typer.Option(None, "--max-episodes", help="Refuse a grid larger than this "
+                                                "(default: the file's max_episodes, else 10 000)."),
     ) -> None:
         """Run every unfinished episode of a sweep; write logs/<name>/<episode>/, results.csv/.parquet, plots."""
         from twin.errors import fail
@@ -33,7 +35,7 @@ def register(app: typer.Typer) -> None:
             fail(f"--workers: must be >= 1, got {workers}")
         if address is not None and backend != "ray":
             fail("--address: only with --backend ray")
-        sweep = load_sweep(sweep_file)  # SweepError: one line per problem, exit 2
+        sweep = load_sweep(sweep_file, max_episodes=max_episodes)  # SweepError: one line per problem, exit 2
         try:
             report = run_sweep(sweep, logs=logs, backend=backend, workers=workers, address=address,
                                progress=not quiet and not as_json, plots=not no_plots)

@@ -11,6 +11,7 @@ A sweep file names the experiment and the axes of its grid::
     rerun = false                    # twin, with mcap: also write run.rrd
     max_sim_time = 600.0             # twin: stop an episode after this many simulated seconds
     failures = false                 # evaluator: draw robot failures from chance_of_failure
+    max_episodes = 10000             # refuse a grid larger than this (default 10 000)
 
     [grid]                           # optional parameter axes
     horizon = [2, 3]                 # receding horizon N (rhc-v1, 000 Sec. IV)
@@ -39,7 +40,11 @@ ENGINES = ("twin", "evaluator")
 MODES = ("parallel", "sequential")
 GRID_KEYS = ("horizon", "predictor", "mode")
 TOP_KEYS = ("name", "description", "engine", "planners", "scenarios", "seeds", "mcap", "rerun", "max_sim_time",
-            "failures", "grid")
+            "failures", "grid", "max_episodes")
+# Largest grid a sweep may expand to unless the file (max_episodes) or `twin experiment --max-episodes` says
+# otherwise: every episode is held in memory before the first runs.
+MAX_EPISODES = 10_000
+MAX_EPISODES_CEILING = 10_000_000
 # Planners that need a per-run input a grid cannot give (a plan file).
 NOT_SWEEPABLE = {"fixed-plan-v1": "executes a plan file (twin run --plan); a sweep has none to give it"}
 
@@ -130,15 +135,32 @@ def _is_int(v: Any) -> bool:
     return isinstance(v, int) and not isinstance(v, bool)
 
 
-def load_sweep(path: str | Path) -> Sweep:
+def load_sweep(path: str | Path, max_episodes: int | None = None) -> Sweep:
     """Read and validate a sweep file; raise ``SweepError`` with every problem found."""
     path = Path(path)
     label = str(path)
     data, text = read_toml(path, label, SweepError)
-    return from_dict(data, label, path, text)
+    return from_dict(data, label, path, text, max_episodes=max_episodes)
 
 
-def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "") -> Sweep:
+def _first_index(values: list[Any]) -> list[int]:
+    """For each value the index of its first occurrence, in linear time (TOML values made hashable)."""
+    import json
+
+    first: dict[Any, int] = {}
+    out = []
+    for i, v in enumerate(values):
+        try:
+            key = (type(v).__name__, v) if not isinstance(v, (list, dict)) else json.dumps(v, sort_keys=True)
+            hash(key)
+        except TypeError:
+            key = repr(v)
+        out.append(first.setdefault(key, i))
+    return out
+
+
+def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "", *,
+              max_episodes: int | None = None) -> Sweep:
     from planner.registry import available_planners
 
     problems: list[str] = []
@@ -201,12 +223,13 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "") -> S
     elif not isinstance(planners, list) or not planners or not all(isinstance(p, str) for p in planners):
         bad("planners", f"expected a non-empty list of planner ids, got {planners!r}")
         planners = []
+    first_planner = _first_index(planners)
     for i, p in enumerate(planners):
         if p not in known:
             bad(f"planners[{i}]", f"unknown planner {p!r} (known: {', '.join(known)})")
         elif p in NOT_SWEEPABLE:
             bad(f"planners[{i}]", f"{p} {NOT_SWEEPABLE[p]}")
-        if planners.index(p) != i:
+        if first_planner[i] != i:
             bad(f"planners[{i}]", f"duplicate planner {p!r}")
 
     # seeds
@@ -217,11 +240,31 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "") -> S
     elif not isinstance(seeds, list) or not seeds or not all(_is_int(s) for s in seeds):
         bad("seeds", f"expected a non-empty list of integers, got {seeds!r}")
         seeds = []
+    first_seed = _first_index(seeds)
     for i, s in enumerate(seeds):
-        if s < 0:
-            bad(f"seeds[{i}]", f"must be >= 0, got {s}")
-        if seeds.index(s) != i:
-            bad(f"seeds[{i}]", f"duplicate seed {s}")
+        if not 0 <= s <= 2**63 - 1:
+            bad(f"seeds[{i}]", f"must be an integer in [0, 2**63 - 1], got {s}")
+        if first_seed[i] != i:
+            bad(f"seeds[{i}]", f"duplicate seed {s} (also seeds[{first_seed[i]}])")
+
+    # the grid's size, before anything is expanded
+    cap = data.get("max_episodes", MAX_EPISODES) if max_episodes is None else max_episodes
+    where_cap = "max_episodes" if max_episodes is None else "--max-episodes"
+    if not _is_int(cap) or not 1 <= cap <= MAX_EPISODES_CEILING:
+        bad(where_cap, f"expected an integer in [1, {MAX_EPISODES_CEILING}], got {cap!r}")
+        cap = MAX_EPISODES
+    size = max(len(planners), 1) * max(len(data.get("scenarios") or []) if isinstance(data.get("scenarios"), list)
+                                       else 1, 1) * max(len(seeds), 1)
+    grid_in = data.get("grid", {})
+    if isinstance(grid_in, dict):
+        for values in grid_in.values():
+            if isinstance(values, list) and values:
+                size *= len(values)
+    if size > cap:
+        # One line and nothing expanded: a grid of millions would fill the memory before the first episode.
+        raise SweepError([f"{label}: grid: {size} episodes (planners x scenarios x seeds x grid axes) exceed the "
+                          f"cap of {cap}; raise it with max_episodes = N in the file or "
+                          "`twin experiment --max-episodes N`, or shrink the grid"])
 
     # scenarios
     scenarios_raw = data.get("scenarios")
@@ -266,9 +309,10 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "") -> S
             bad(fld, f"expected a non-empty list, got {values!r}")
             continue
         ok = True
+        first_value = _first_index(values)
         for j, v in enumerate(values):
             msg = _check_grid_value(key, v)
-            if msg is None and values.index(v) != j:
+            if msg is None and first_value[j] != j:
                 msg = f"duplicate value {v!r}"
             if msg is not None:
                 bad(f"{fld}[{j}]", msg)
