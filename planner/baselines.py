@@ -32,6 +32,7 @@ class GreedyPlanner(PlannerBase):
     """
 
     id = "greedy-v1"
+    config_keys = ()
 
     def _allowed(self, worker: str, task: Task, state: CellState) -> bool:
         """``may_do``, and not a task this worker already failed when the other worker may do it instead
@@ -91,6 +92,7 @@ class RandomPlanner(PlannerBase):
     """A uniformly random allowed task for each free worker (seeded by ``config['seed']``)."""
 
     id = "random-v1"
+    config_keys = ()
 
     def reset(self, product, config=None) -> None:
         super().reset(product, config)

@@ -83,6 +83,7 @@ import numpy as np
 
 from hrc_errors import UserError
 from planner.base import PlannerBase
+from planner.config_keys import Key
 from planner.domain import (
     CONTACT_KINDS,
     Assignment,
@@ -342,6 +343,22 @@ class FDSPPlanner(PlannerBase):
     """Fuzzy self-evolving disassembly re-planner of 003; see the module docstring."""
 
     id = "fdsp-v1"
+    config_keys = (
+        Key("penalty_cost", "float", 0.1, 0.0, 1e6, "003 Table 4 penalty cost"),
+        Key("mc_samples", "int", 32, 1, 100_000, "Monte Carlo draws per decision (003 Eq. 6)"),
+        Key("pass_factor", "float", 0.9, 0.0, 1.0, "confidence factor on a pass (003 Sec. 4.5)"),
+        Key("u_floor", "float", 0.001, 0.0, 1.0, "lower bound of a non-zero confidence"),
+        Key("u_max", "float", 1.0, 1e-6, 1.0, "upper bound of a confidence (Table 1 scale: 1 = very uncertain)"),
+        Key("strict_layers", "bool", True, help="only the lowest layer of disassembly may be chosen"),
+        Key("layer_weight", "float", 1.0, 0.0, 1e6, "weight of the layer in the score (strict_layers = false)"),
+        Key("handover_after", "int", None, 0, 1_000_000, "hand a task to the human after N robot failures "
+            "(null/0: off)", nullable=True),
+        Key("handover_rate", "float", None, 0.0, 1.0, "hand over tasks whose learned failure rate exceeds this",
+            nullable=True),
+        Key("state_file", "str", None, help="JSON file of the learned state, read at reset, written after",
+            nullable=True),
+        Key("learn", "bool", True, help="the outer loop (003 Eq. 8-9) updates the learned state"),
+    )
 
     def __init__(self) -> None:
         super().__init__()

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from hrc_errors import UserError
-from planner.domain import Product, Worker, may_do
+from planner.domain import Product, Worker, may_do, unreachable
 
 FORMAT = "hrc-twin-plan/1"
 
@@ -67,8 +67,10 @@ def write(path: str | Path, data: Mapping[str, Any]) -> Path:
     return p
 
 
-def read(source: str | Path | Mapping[str, Any], product: Product | None = None) -> Plan:
-    """Parse a plan (path or dict); with ``product``, check it fits (ids, workers, no repeats)."""
+def read(source: str | Path | Mapping[str, Any], product: Product | None = None, *,
+         allow_partial: bool = False) -> Plan:
+    """Parse a plan (path or dict); with ``product``, check it fits (ids, workers, no repeats) and covers the
+    product (see :func:`missing`) unless ``allow_partial``."""
     label = "plan"
     if isinstance(source, Mapping):
         data: Any = source
@@ -106,7 +108,20 @@ def read(source: str | Path | Mapping[str, Any], product: Product | None = None)
                 {k: v for k, v in data.items() if k != "sequence"})
     if product is not None:
         check(plan, product, label)
+        if not allow_partial and (left := missing(plan, product)):
+            shown = ", ".join(repr(t) for t in left[:5]) + (f" and {len(left) - 5} more" if len(left) > 5 else "")
+            raise PlanError(f"{label}: sequence: covers {len(product.ids) - len(left)} of {len(product.ids)} tasks "
+                            f"of {product.name}; missing {shown} (a plan must do every task or choose between "
+                            "AND/OR alternatives, 002 Eq. 16; --allow-partial runs it anyway)")
     return plan
+
+
+def missing(plan: Plan, product: Product) -> list[str]:
+    """Tasks the plan neither does nor rules out: every task is in the sequence or an alternative that the
+    sequence's choices exclude (002 Eq. 16, also what a task needing one of them becomes). Product order."""
+    done = set(plan.tasks)
+    out = done | unreachable(product, frozenset(done))
+    return [t for t in product.ids if t not in out]
 
 
 def check(plan: Plan, product: Product, label: str = "plan") -> None:

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from planner.base import PlannerBase
+from planner.config_keys import Key
 from planner.domain import (
     Assignment,
     CellState,
@@ -80,6 +81,11 @@ class RHCPlanner(PlannerBase):
     """
 
     id = "rhc-v1"
+    config_keys = (
+        Key("horizon", "int", 3, 1, 50, "receding horizon N (000 Sec. IV); also --horizon"),
+        Key("predictor_config", "table", None, help="options of the predictor (standby_distance, "
+            "comfort_distance, weights)", nullable=True),
+    )
 
     def reset(self, product: Product, config: Mapping[str, Any] | None = None) -> None:
         super().reset(product, config)

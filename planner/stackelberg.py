@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 
 from planner.base import NotApplicable, PlannerBase
+from planner.config_keys import Key, PlannerConfigError
 from planner.domain import (
     Assignment,
     CellSpec,
@@ -319,13 +320,19 @@ class StackelbergPlanner(PlannerBase):
 
     id = "stackelberg-v1"
     separation = True
+    config_keys = (
+        Key("weights", "table", None, help='001 Eq. 8/11 weights {"w_h": [4 numbers], "w_c": [3 numbers]}, each '
+            "summing to 1 (default 001 Table 9 n.1)", nullable=True),
+        Key("give_up", "bool", False, help="both workers may stand by when every action is too close"),
+        Key("rep_radius", "float", 0.01, 0.0, 1.0, "m: repositioning moves within this radius"),
+    )
 
     def reset(self, product: Product, config: Mapping[str, Any] | None = None) -> None:
         super().reset(product, config)
         try:
             self.w_h, self.w_c = parse_weights(self.config)
         except ValueError as exc:
-            raise ValueError(f"{self.id}: {exc}") from None
+            raise PlannerConfigError(f"-P {exc} ({self.id})") from None
         self.give_up = bool(self.config.get("give_up", False))
         rep_radius = float(self.config.get("rep_radius", 0.01))
         # The geometry cache survives a reset with the same product (new weights only).

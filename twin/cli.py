@@ -94,14 +94,19 @@ def plan_cmd(
     """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
     from planner.evaluator import run_planner
     from planner.registry import load_class
+    from twin import options
 
+    options.seed(seed)
+    if predictor is not None:
+        options.predictor(predictor)
+    if horizon is not None:
+        options.horizon(horizon)
+    options.planner_id(planner)
     sc = _load_scenario(scenario)
     config: dict = {}
     if predictor is not None:
         config["predictor"] = predictor
     if horizon is not None:
-        if horizon < 1:
-            fail(f"--horizon: must be >= 1, got {horizon}")
         config["horizon"] = horizon
     if getattr(load_class(planner), "produces_front", False):
         from twin.front import plan_front
@@ -121,12 +126,21 @@ def plan_cmd(
 
 
 @app.command("planners")
-def planners_cmd() -> None:
-    """List registered planner ids."""
-    from planner.registry import available_planners
+def planners_cmd(as_json: bool = typer.Option(False, "--json", help="Ids with their configuration keys (-P).")) \
+        -> None:
+    """List registered planner ids (with --json: each one's -P keys, type, range, default)."""
+    from planner.config_keys import keys_json, keys_of
+    from planner.registry import available_planners, load_class
 
+    if not as_json:
+        for pid in available_planners():
+            print(pid)
+        return
+    rows = []
     for pid in available_planners():
-        print(pid)
+        cls = load_class(pid)
+        rows.append({"id": pid, "keys": keys_json(keys_of(cls)), "doc": (cls.__doc__ or "").strip().split("\n")[0]})
+    print(json.dumps(rows, indent=2))
 
 
 def _register_command_modules() -> None:

@@ -126,7 +126,9 @@ def plan_front(sc, planner_id: str, *, seed: int, config: dict, pick: int | None
         console.print(front_table(members, k, title))
         k, rule = _prompt(len(members), k), "interactive"
     chosen = members[k]
-    target = Path(out) if out is not None else DEFAULT_DIR / f"{sc.name}_{planner_id}_seed{seed}"
+    from twin.runfolder import safe_name
+
+    target = Path(out) if out is not None else DEFAULT_DIR / safe_name(f"{sc.name}_{planner_id}_seed{seed}")
     png = front_png(members, k, target / "front.png", title)
     provenance = {"scenario": sc.name, "planner": planner_id, "seed": seed, "budget": front.budget_json(),
                   "settings": dict(front.settings)}

@@ -686,7 +686,8 @@ class Twin:
             time_in_stop_s=self.monitor.time_in_stop_steps * self.h, wall_s=wall, interrupted=interrupted,
             finished=reason == "finished", reason=reason,
             extra={"run_id": self.run_id, "mode": self.product.cell.mode, "setup_s": round(self.setup_s, 6),
-                   "can_stats": dict(getattr(self.driver, "stats", {}) or {})},
+                   "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
+                   **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {})},
         )
         from twin.runfolder import is_disk_full
 

@@ -29,7 +29,7 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
+def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=False, predictor=None, seed=None, mode=None, horizon=None,
                    params=None, bus="virtual", channel=None, external_emulator=False, emulator_timeout=10.0, logging=True, rerun=True,
                    max_sim_time=1800.0):
     from twin import options
@@ -45,11 +45,16 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
             fail(f"{plan}: plan: no such file")
         planner_id = "fixed-plan-v1"
         planner_config["plan"] = str(plan)
+        if allow_partial:
+            planner_config["allow_partial"] = True
+    elif allow_partial:
+        fail("--allow-partial: only with --plan")
     if horizon is not None:
         planner_config["horizon"] = horizon
+    from planner.config_keys import check_config
     from planner.registry import load_class
 
-    load_class(planner_id)  # unknown ids fail here with a clear line
+    check_config(planner_id, load_class(planner_id), dict(params or {}))  # unknown ids, keys, values: one line
     options.predictor(predictor or sc.run.predictor, "--predictor" if predictor else f"{sc.path}: run.predictor")
     cfg = TwinConfig(
         planner=planner_id, predictor=predictor or sc.run.predictor,

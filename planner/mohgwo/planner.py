@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from planner.base import PlannerBase
+from planner.config_keys import MOHGWO_KEYS, Key
 from planner.domain import (
     Assignment,
     CellState,
@@ -158,6 +159,8 @@ class MohgwoPlanner(PlanFollower):
     """
 
     id = "mohgwo-v1"
+    config_keys = MOHGWO_KEYS + (Key("pick", "int", None, 0, 1_000_000, "follow plan K of the front "
+                                     "(default: the balanced pick)", nullable=True),)
     produces_front = True
 
     def reset(self, product: Product, config: Mapping[str, Any] | None = None) -> None:

@@ -209,8 +209,10 @@ def register(app: typer.Typer) -> None:
 
         from planner.fdsp import FDSPPlanner, StateFileError, evolve, load_state, with_chance_of_failure
         from twin.errors import fail
+        from twin.options import seed as check_seed
         from twin.scenario import load
 
+        check_seed(seed)
         if episodes < 1:
             fail(f"--episodes: must be >= 1, got {episodes}")
         if handover_after < 0:
@@ -221,7 +223,9 @@ def register(app: typer.Typer) -> None:
             fail(f"--penalty-cost: must be >= 0, got {penalty_cost}")
         sc = load(scenario)
         product = with_chance_of_failure(sc.product, _parse_cof(cof, sc.product.ids))
-        out_dir = out or Path("logs") / "evolve" / sc.name
+        from twin.runfolder import safe_name
+
+        out_dir = out or Path("logs") / "evolve" / safe_name(sc.name)
         config: dict[str, Any] = {"penalty_cost": penalty_cost, "handover_after": handover_after or None,
                                   "handover_rate": handover_rate}
         planner = FDSPPlanner()

@@ -31,8 +31,10 @@ def register(app: typer.Typer) -> None:
         from pathlib import Path
 
         from twin.errors import fail
+        from twin.options import seed as check_seed
         from twin.scenario import load
 
+        check_seed(seed)
         if planner not in WEIGHTED_PLANNERS:
             fail(f"--planner: must be one of {', '.join(WEIGHTED_PLANNERS)} (planners with utility weights), "
                  f"got {planner!r}")
@@ -45,7 +47,9 @@ def register(app: typer.Typer) -> None:
         if runs < 0:
             fail(f"--runs: must be >= 0, got {runs}")
         sc = load(scenario)
-        out = Path(report) if report else Path("logs") / "optimize" / f"{sc.name}-{planner}-s{seed}"
+        from twin.runfolder import safe_name
+
+        out = Path(report) if report else Path("logs") / "optimize" / safe_name(f"{sc.name}-{planner}-s{seed}")
         if out.exists() and not out.is_dir():
             fail(f"--report: {out} exists and is not a directory")
         from planner.base import NotApplicable

@@ -13,6 +13,8 @@ def register(app: typer.Typer) -> None:
         scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
         planner: str | None = typer.Option(None, "--planner", "-p", help="Planner id (default: the scenario's)."),
         plan: Path | None = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
+        allow_partial: bool = typer.Option(False, "--allow-partial", help="With --plan: run a plan that leaves "
+                                           "tasks undone; the summary says plan_partial and lists them."),
         predictor: str | None = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
         seed: int | None = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
         out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/); the only way "
@@ -54,7 +56,7 @@ def register(app: typer.Typer) -> None:
             options.predictor(predictor)
         options.max_sim_time(max_sim_time)
         options.emulator_timeout(emulator_timeout)
-        run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+        run_twin(scenario=scenario, planner=planner, plan=plan, allow_partial=allow_partial, predictor=predictor, seed=seed, out=out,
                  overwrite=overwrite,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  emulator_timeout=emulator_timeout,

@@ -28,7 +28,9 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Train the CNN human-behaviour predictor (000 Sec. III-B) on the human FMU's stand-by moves."""
         from twin.errors import fail
+        from twin.options import seed as check_seed
 
+        check_seed(seed)
         if samples < 200:
             fail(f"--samples: must be >= 200, got {samples}")
         if epochs < 1:
