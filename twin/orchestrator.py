@@ -647,7 +647,9 @@ class Twin:
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
         return {
-            "scenario": {"name": self.scenario.name, "path": str(self.scenario.path),
+            # The file's name and content hash, never the machine's absolute path.
+            "scenario": {"name": self.scenario.name, "file": self.scenario.path.name,
+                         "sha256": _content_hash(self.scenario),
                          "toml": json.dumps(self.scenario.raw, sort_keys=True),
                          "cell": json.dumps(asdict(self.product.cell), sort_keys=True)},
             "config": {"run_id": self.run_id, **{k: json.dumps(v, sort_keys=True) for k, v in cfg.items()}},
@@ -728,6 +730,17 @@ class Twin:
                 self._write_summary(summary)
         self._summary = summary
         return summary
+
+
+def _content_hash(scenario: Scenario) -> str:
+    """SHA-256 of the scenario file's bytes (of its canonical JSON when it came from no file)."""
+    import hashlib
+
+    try:
+        data = Path(scenario.path).read_bytes()
+    except OSError:
+        data = json.dumps(scenario.raw, sort_keys=True).encode()
+    return hashlib.sha256(data).hexdigest()
 
 
 def _clock(n: int, h: float) -> float:

@@ -293,7 +293,7 @@ def test_view_prints_commands_without_a_display(runs) -> None:
     assert r.returncode == 0, r.stderr
     rrd = str(runs["done"] / "run.rrd")
     assert "no display" in r.stdout
-    assert f"rerun {rrd}" in r.stdout and f"--serve-web {rrd}" in r.stdout
+    assert f"rerun --bind 127.0.0.1 {rrd}" in r.stdout and f"--serve-web --bind 127.0.0.1 {rrd}" in r.stdout
     assert "foxglove_layout.json" in r.stdout
     line = one_error_line(twin("view", str(runs["failed"]), env=env))  # recorded with --no-rerun
     assert "no run.rrd" in line

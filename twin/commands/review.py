@@ -130,6 +130,8 @@ def register(app: typer.Typer) -> None:
     def view_cmd(
         run: Path = typer.Argument(..., help="Run folder (or its run.rrd / run.mcap)."),
         print_only: bool = typer.Option(False, "--print", help="Only print the commands, open nothing."),
+        bind: str = typer.Option("127.0.0.1", "--bind", help="Address the viewer's servers listen on (default "
+                                 "loopback only; 0.0.0.0 serves every interface)."),
     ) -> None:
         """Open the run's Rerun recording (or print how to, without a display)."""
         from twin.errors import fail
@@ -142,8 +144,14 @@ def register(app: typer.Typer) -> None:
         if not rrd.is_file():
             fail(f"{folder}: no run.rrd (was the run recorded with --no-rerun or --no-log?)"
                  + (f"; open {mcap} in Foxglove with {FOXGLOVE_LAYOUT}" if mcap.is_file() else ""))
+        import ipaddress
+
+        try:
+            ipaddress.ip_address(bind)
+        except ValueError:
+            fail(f"--bind: expected an IP address such as 127.0.0.1, got {bind!r}")
         exe = _rerun_exe()
-        cmd = [exe, str(rrd)]
+        cmd = [exe, "--bind", bind, str(rrd)]
         has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
         if has_display and not print_only:
             subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -153,7 +161,7 @@ def register(app: typer.Typer) -> None:
             print("no display (DISPLAY/WAYLAND_DISPLAY unset); open the recording with:")
         print(f"  {shlex.join(cmd)}")
         print("or serve it to a browser (then open http://localhost:9090):")
-        print(f"  {shlex.join([exe, '--serve-web', str(rrd)])}")
+        print(f"  {shlex.join([exe, '--serve-web', '--bind', bind, str(rrd)])}")
         if mcap.is_file():
             print(f"Foxglove: open {mcap} and import the layout {FOXGLOVE_LAYOUT}")
 

@@ -64,6 +64,29 @@ def import_ray():
     return ray
 
 
+class _loopback_only:
+    """Start a local Ray on 127.0.0.1 only: GCS, raylet, workers and agents then listen on loopback.
+
+    Ray turns a node address of 127.0.0.1 into the machine's outward address (``resolve_ip_for_localhost``)
+    so that a single node could be joined from outside; a local sweep instance is joined by nobody. The
+    servers bind loopback when the node address they are given is 127.0.0.1.
+    """
+
+    def __init__(self, ray) -> None:
+        import ray._private.services as services
+
+        self.services = services
+        self.saved = getattr(services, "resolve_ip_for_localhost", None)
+
+    def __enter__(self) -> None:
+        if self.saved is not None:
+            self.services.resolve_ip_for_localhost = lambda host: host
+
+    def __exit__(self, *exc) -> None:
+        if self.saved is not None:
+            self.services.resolve_ip_for_localhost = self.saved
+
+
 def run_ray(specs: Sequence[dict[str, Any]], workers: int | None, address: str | None,
             on_start: Callable[[], None] | None = None) -> Iterator[dict[str, Any]]:
     """Results as they complete, from Ray tasks (one CPU each).
@@ -84,7 +107,11 @@ def run_ray(specs: Sequence[dict[str, Any]], workers: int | None, address: str |
             kwargs["_node_ip_address"] = "127.0.0.1"  # a local instance stays on loopback
             kwargs["object_store_memory"] = 200 * 1024 * 1024  # specs and results are a few kB each
         try:
-            ray.init(**kwargs)
+            if address:
+                ray.init(**kwargs)
+            else:
+                with _loopback_only(ray):
+                    ray.init(**kwargs)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise BackendError(f"--address {address}: cannot connect to the Ray cluster ({exc})") from None
     if on_start is not None:
