@@ -23,7 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from hrc_errors import UserError
-from planner.domain import Product, Worker, may_do, unreachable
+from planner.domain import Product, Worker
+from planner.rules import may_do, unreachable
 
 FORMAT = "hrc-twin-plan/1"
 

@@ -29,9 +29,10 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=False, predictor=None, seed=None, mode=None, horizon=None,
-                   params=None, bus="virtual", channel=None, external_emulator=False, emulator_timeout=10.0, logging=True, rerun=True,
-                   max_sim_time=1800.0):
+def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=False, predictor=None, seed=None,
+                   mode=None, horizon=None, params=None, bus="virtual", channel=None, external_emulator=False,
+                   emulator_timeout=10.0, logging=True, rerun=True, max_sim_time=1800.0, watchdog_s=30.0,
+                   failure_cap=3):
     from twin import options
     from twin.errors import fail
     from twin.orchestrator import TwinConfig
@@ -63,6 +64,7 @@ def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=Fals
         bus=bus, bus_channel=channel or ("239.74.163.2" if bus == "udp_multicast" else
                                          "can0" if bus == "socketcan" else "hrc-twin-screwdriver"),
         external_emulator=external_emulator, emulator_timeout_s=emulator_timeout,
+        watchdog_s=watchdog_s, failure_cap=failure_cap,
     )
     return sc, cfg
 
@@ -116,8 +118,17 @@ def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> 
     if summary["interrupted"]:
         import typer
 
-
         raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
+    if not summary["finished"]:
+        import sys
+
+        import typer
+
+        # Deadlock, blocked tasks or the time limit: exit 3 with one line, the logs stay closed and readable.
+        n = len(sc.product.tasks)
+        print(f"twin: {out_dir}: run ended unfinished: {summary['end_reason']} "
+              f"({summary['tasks_done']} of {n} tasks done)", file=sys.stderr)
+        raise typer.Exit(3)
     return summary
 
 

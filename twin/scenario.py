@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from hrc_errors import UserError
-from planner.domain import CONTACT_KINDS, CellSpec, Product, Task, robot_may_do
+from planner.domain import CONTACT_KINDS, CellSpec, Product, Task
+from planner.rules import robot_may_do
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 DIRECTIONS = ("x+", "x-", "y+", "y-", "z+", "z-")

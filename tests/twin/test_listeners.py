@@ -48,7 +48,7 @@ def test_view_serves_on_loopback(tmp_path) -> None:
     run = tmp_path / "run"
     r = subprocess.run([TWIN, "run", "-s", "toybox", "-q", "--max-sim-time", "1", "--out", str(run)],
                        capture_output=True, text=True, timeout=240, cwd=ROOT)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == 3, r.stderr  # stopped at its time limit
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     r = subprocess.run([TWIN, "view", str(run)], capture_output=True, text=True, timeout=60, cwd=ROOT, env=env)
     assert r.returncode == 0, r.stderr

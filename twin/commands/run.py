@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
@@ -37,6 +38,11 @@ def register(app: typer.Typer) -> None:
         no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
+        watchdog: float = typer.Option(30.0, "--watchdog",
+                                       help="Simulated seconds without progress before a stall is handled "
+                                            "(step aside, re-plan, else end as deadlock)."),
+        failure_cap: int = typer.Option(3, "--failure-cap",
+                                        help="Failures of one task by one worker before that pairing is blocked."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
@@ -56,8 +62,14 @@ def register(app: typer.Typer) -> None:
             options.predictor(predictor)
         options.max_sim_time(max_sim_time)
         options.emulator_timeout(emulator_timeout)
-        run_twin(scenario=scenario, planner=planner, plan=plan, allow_partial=allow_partial, predictor=predictor, seed=seed, out=out,
+        if not (math.isfinite(watchdog) and watchdog > 0):
+            fail(f"--watchdog: must be a finite number of seconds > 0, got {watchdog}")
+        if failure_cap < 1:
+            fail(f"--failure-cap: must be >= 1, got {failure_cap}")
+        run_twin(scenario=scenario, planner=planner, plan=plan, allow_partial=allow_partial, predictor=predictor,
+                 seed=seed, out=out,
                  overwrite=overwrite,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  emulator_timeout=emulator_timeout,
-                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)
+                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet,
+                 watchdog_s=watchdog, failure_cap=failure_cap)
