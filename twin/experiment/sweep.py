@@ -252,7 +252,7 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "", *,
     where_cap = "max_episodes" if max_episodes is None else "--max-episodes"
     if not _is_int(cap) or not 1 <= cap <= MAX_EPISODES_CEILING:
         bad(where_cap, f"expected an integer in [1, {MAX_EPISODES_CEILING}], got {cap!r}")
-        cap = MAX_EPISODES
+        raise SweepError(problems)
     size = max(len(planners), 1) * max(len(data.get("scenarios") or []) if isinstance(data.get("scenarios"), list)
                                        else 1, 1) * max(len(seeds), 1)
     grid_in = data.get("grid", {})
