@@ -7,7 +7,7 @@ FMU := fmus/build/human_motion.fmu
 FMU_SRC := $(wildcard fmus/human_motion/*.c fmus/human_motion/*.h fmus/human_motion/*.xml)
 export XDG_CONFIG_HOME ?= $(CURDIR)/.venv/xdg
 
-.PHONY: setup run test lint bench fmu clean constraints
+.PHONY: setup run test lint bench fmu clean constraints fuzz
 
 setup: $(STAMP) $(if $(wildcard fmus/build.py),$(FMU))
 
@@ -36,6 +36,12 @@ test: setup $(TEST_STAMP)
 
 lint: setup
 	$(BIN)/ruff check twin planner drivers tests fmus
+
+# The fuzz harness over the scenario, sweep and plan readers, the FDSP state file and the CAN codec. `make test`
+# runs it with 60 examples per target; this runs FUZZ_EXAMPLES (default 20 000) per target.
+FUZZ_EXAMPLES ?= 20000
+fuzz: setup
+	HRC_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest tests/fuzz -q -p no:cacheprovider
 
 bench: setup
 	$(BIN)/twin bench --all

@@ -45,3 +45,45 @@ def test_checker_catches_a_violation(tmp_path: Path) -> None:
     f = tmp_path / "x.py"
     f.write_text("import mujoco\nfrom twin.cli import app\n")
     assert [m for _, m in _imports(f)] == ["mujoco", "twin"]
+
+
+def _modules(path: Path) -> list[tuple[int, str]]:
+    """Full dotted names of absolute imports (``from twin import cli`` counts as ``twin.cli``)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            out.append((node.lineno, node.module))
+            out += [(node.lineno, f"{node.module}.{a.name}") for a in node.names]
+    return out
+
+
+# The command line's own modules; everything else in twin/ is library code.
+CLI_MODULES = {"twin/cli.py", "twin/entry.py"}
+
+
+def test_library_modules_never_import_the_cli() -> None:
+    bad = []
+    for path in sorted((ROOT / "twin").rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        if rel in CLI_MODULES or rel.startswith("twin/commands/"):
+            continue
+        bad += [f"{rel}:{line}: imports {mod}" for line, mod in _modules(path) if mod == "twin.cli"]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_error_root_imports_nothing_of_the_project() -> None:
+    rooms = {"twin", "planner", "drivers", "benchmarks"}
+    bad = [f"{p}:{line}: {mod}" for p in (ROOT / "hrc_errors").rglob("*.py") for line, mod in _imports(p)
+           if mod in rooms]
+    assert not bad, bad
+
+
+def test_commands_use_the_error_module() -> None:
+    """Commands raise through twin.errors too (twin.cli is the entry point, not a library)."""
+    bad = []
+    for path in sorted((ROOT / "twin" / "commands").glob("*.py")):
+        bad += [f"{path.name}:{line}" for line, mod in _modules(path) if mod in ("twin.cli.fail", "twin.cli")]
+    assert not bad, bad

@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
         out: Path | None = typer.Option(None, "--out", "-o", help="Scenario file to write (default: stdout)."),
     ) -> None:
         """Write a generated product (on the table, inside the UR5's reach) as a scenario TOML file."""
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.generate import GenerateError, generate
 
         try:
