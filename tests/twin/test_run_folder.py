@@ -232,3 +232,22 @@ def test_run_folder_unit(tmp_path) -> None:
     with RunFolder(tmp_path / "never") as rf:
         (rf.tmp / "x").write_text("x")
     assert not (tmp_path / "never").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+
+
+def test_evolve_output_name_is_sanitised(tmp_path) -> None:
+    sc = (ROOT / "twin" / "scenarios" / "product_a.toml").read_text().replace('name = "product_a"',
+                                                                               'name = "../../escaped"', 1)
+    (tmp_path / "evil.toml").write_text(sc)
+    work = tmp_path / "cwd"
+    work.mkdir()
+    r = _twin("evolve", "-s", str(tmp_path / "evil.toml"), "-k", "1", cwd=work)
+    assert r.returncode == 0, r.stderr
+    assert (work / "logs" / "evolve" / "escaped" / "report.md").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cwd", "evil.toml"]
+
+
+def test_episode_ids_are_one_component() -> None:
+    from twin.experiment.sweep import episode_id
+
+    eid = episode_id("../../escaped", "greedy-v1", 0, {"horizon": 2})
+    assert eid == "escaped_greedy-v1_s0_horizon=2" and "/" not in eid

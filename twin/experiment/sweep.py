@@ -127,7 +127,10 @@ class Sweep:
 
 def episode_id(scenario: str, planner: str, seed: int, params: dict[str, Any]) -> str:
     """``<scenario>_<planner>_s<seed>[_<key>=<value>...]``: ids use hyphens, so underscores separate fields."""
-    parts = [scenario, planner, f"s{seed}"] + [f"{k}={v}" for k, v in params.items()]
+    from twin.runfolder import safe_name
+
+    # The product name is the user's: one sanitised path component (no "..", no leading dot).
+    parts = [safe_name(scenario), planner, f"s{seed}"] + [f"{k}={v}" for k, v in params.items()]
     return "_".join(str(p).replace("/", "-").replace(" ", "-") for p in parts)
 
 
