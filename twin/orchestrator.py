@@ -131,7 +131,11 @@ class Twin:
         pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
         self.planner.reset(self.product, pcfg)
         self.predictor = self._make_predictor()
-        self._build_components()
+        try:
+            self._build_components()
+        except BaseException:
+            self._release()  # an interrupt or refusal while building leaves no open bus or FMU behind
+            raise
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
@@ -139,6 +143,18 @@ class Twin:
         self._estimate_s = 120.0
 
     # -- wiring -------------------------------------------------------------------------
+    def _release(self) -> None:
+        for name in ("bus", "emu_bus"):
+            bus = getattr(self, name, None)
+            if bus is not None:
+                try:
+                    bus.shutdown()
+                except Exception:  # noqa: BLE001 - best effort on the way out
+                    pass
+        human = getattr(self, "human", None)
+        if human is not None and hasattr(human, "terminate"):
+            human.terminate()
+
     def _build_components(self) -> None:
         from twin.cell.checks import check_reachability
         from twin.cell.kinematics import Kinematics
@@ -188,8 +204,6 @@ class Twin:
     def _await_emulator(self) -> None:
         """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
         if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
-            self.bus.shutdown()
-            self.human.terminate()
             raise EmulatorUnavailable(
                 f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
                 f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
