@@ -217,3 +217,27 @@ def test_codec_encode_command(seq, torque, speed, angle) -> None:
         return
     m = codec.decode(fid, raw)
     assert m.seq == seq and math.isclose(m.torque_limit_nm, torque, abs_tol=0.01)
+
+
+@FUZZ
+@given(st.lists(st.tuples(st.sampled_from(["task", "cell", "run", "product"]), st.integers(0, 6),
+                          st.sampled_from(["id", "name", "kind", "position", "condition", "hazardous", "human_time",
+                                           "robot_time", "after", "after_any", "exclusive_with", "contacts",
+                                           "directions", "chance_of_failure", "robot_able", "value", "complexity",
+                                           "hand_speed", "sr1", "sr2", "human_start", "product_pose", "table_size",
+                                           "mode", "seed", "macro_step", "horizon", "predictor", "planner"]),
+                          values), min_size=1, max_size=4))
+def test_scenario_field_mutations(edits) -> None:
+    """Several fields at once, at the depth where the reader's checks live (tasks, cell, run)."""
+    from twin.scenario import from_dict
+
+    data = json.loads(json.dumps(TOYBOX))
+    for table, index, key, value in edits:
+        if table == "task":
+            data["task"][index % len(data["task"])][key] = value
+        else:
+            data.setdefault(table, {})[key] = value
+    try:
+        from_dict(data, "m.toml")
+    except UserError as exc:
+        assert exc.lines()
