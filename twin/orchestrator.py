@@ -131,7 +131,11 @@ class Twin:
         pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
         self.planner.reset(self.product, pcfg)
         self.predictor = self._make_predictor()
-        self._build_components()
+        try:
+            self._build_components()
+        except BaseException:
+            self._release()  # an interrupt or refusal while building leaves no open bus or FMU behind
+            raise
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
@@ -139,6 +143,18 @@ class Twin:
         self._estimate_s = 120.0
 
     # -- wiring -------------------------------------------------------------------------
+    def _release(self) -> None:
+        for name in ("bus", "emu_bus"):
+            bus = getattr(self, name, None)
+            if bus is not None:
+                try:
+                    bus.shutdown()
+                except Exception:  # noqa: BLE001 - best effort on the way out
+                    pass
+        human = getattr(self, "human", None)
+        if human is not None and hasattr(human, "terminate"):
+            human.terminate()
+
     def _build_components(self) -> None:
         from twin.cell.checks import check_reachability
         from twin.cell.kinematics import Kinematics
@@ -188,8 +204,6 @@ class Twin:
     def _await_emulator(self) -> None:
         """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
         if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
-            self.bus.shutdown()
-            self.human.terminate()
             raise EmulatorUnavailable(
                 f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
                 f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
@@ -703,7 +717,9 @@ class Twin:
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
         return {
-            "scenario": {"name": self.scenario.name, "path": str(self.scenario.path),
+            # The file's name and content hash, never the machine's absolute path.
+            "scenario": {"name": self.scenario.name, "file": self.scenario.path.name,
+                         "sha256": _content_hash(self.scenario),
                          "toml": json.dumps(self.scenario.raw, sort_keys=True),
                          "cell": json.dumps(asdict(self.product.cell), sort_keys=True)},
             "config": {"run_id": self.run_id, **{k: json.dumps(v, sort_keys=True) for k, v in cfg.items()}},
@@ -745,7 +761,8 @@ class Twin:
                    "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
                    "blocked": sorted(rules.blocked_closure(self.product, self.cap.tasks, self.done))
                    if hasattr(self, "cap") else [],
-                   "deadlock": getattr(self, "deadlock", None)},
+                   "deadlock": getattr(self, "deadlock", None),
+                   **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {})},
         )
         from twin.runfolder import is_disk_full
 
@@ -786,6 +803,17 @@ class Twin:
                 self._write_summary(summary)
         self._summary = summary
         return summary
+
+
+def _content_hash(scenario: Scenario) -> str:
+    """SHA-256 of the scenario file's bytes (of its canonical JSON when it came from no file)."""
+    import hashlib
+
+    try:
+        data = Path(scenario.path).read_bytes()
+    except OSError:
+        data = json.dumps(scenario.raw, sort_keys=True).encode()
+    return hashlib.sha256(data).hexdigest()
 
 
 # Violations counted as unsafe assignments in the summary: a task given to a worker that may never do it.
