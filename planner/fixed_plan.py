@@ -24,7 +24,7 @@ class FixedPlanPlanner(PlanFollower):
 
     @classmethod
     def conformance_config(cls, product: Product, seed: int) -> dict[str, Any]:
-        """A plan for ``product`` from MOHGWO's balanced choice."""
+        """A plan for ``product`` from MOHGWO's default (expert) choice."""
         from planner.mohgwo.front import solve
         from planner.mohgwo.pick import pick
 

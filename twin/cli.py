@@ -94,7 +94,9 @@ def plan_cmd(
     failures: bool = typer.Option(False, "--failures/--no-failures",
                                   help="Draw robot failures from the scenario's chance_of_failure."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    pick: int | None = typer.Option(None, "--pick", help="Front-producing planners: follow plan K of the front."),
+    pick: str | None = typer.Option(None, "--pick",
+                                    help="Front-producing planners: plan K of the front, a plan by content "
+                                         "(e.g. 1R-2H-4R-10H-12H-13H), or a rule: expert (default), balanced."),
     prefer: str | None = typer.Option(None, "--prefer",
                                          help="Front-producing planners: pick by weights, e.g. profit=1,cost=1,time=1."),
     out: Path | None = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),

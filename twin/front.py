@@ -6,9 +6,11 @@
 drawn as pairwise scatter plots of f1 (profit), f2 (cost), f3 (time); on a
 product with AND/OR alternatives it is 002's selective front (Eq. 7: the
 expert also decides which parts are worth recovering). The plan
-is chosen by ``--pick K``, by ``--prefer profit=..,cost=..,time=..``, at a
-prompt when a terminal is attached, or else by the balanced default of
-:mod:`planner.mohgwo.pick`. The chosen plan is then followed by
+is chosen by ``--pick K`` (an index of this front), ``--pick 1R-2H-4R...`` (a
+plan by content, the same plan whatever the seed), ``--pick balanced``, by
+``--prefer profit=..,cost=..,time=..``, at a prompt when a terminal is
+attached, or else by the expert rule of :mod:`planner.mohgwo.pick` (002 Sec.
+IV: the best benefit-cost trade-off f1 / f2). The chosen plan is then followed by
 ``fixed-plan-v1`` in the kinematic evaluator, on the product restricted to
 the plan's tasks (excluded alternatives are not part of what is
 disassembled). With ``--out DIR``: ``front.png``, ``front.json`` and
@@ -84,7 +86,7 @@ def _prompt(n: int, default: int) -> int:
         print(f"  expected a number 0..{n - 1}")
 
 
-def plan_front(sc, planner_id: str, *, seed: int, config: dict, pick: int | None, prefer: str | None,
+def plan_front(sc, planner_id: str, *, seed: int, config: dict, pick: int | str | None, prefer: str | None,
                out: Path | None, as_json: bool, failures: bool) -> None:
     """Solve, show, pick, write and execute; see the module docstring."""
     from planner import plan_file
@@ -116,7 +118,7 @@ def plan_front(sc, planner_id: str, *, seed: int, config: dict, pick: int | None
     members = front.members
     objectives = [m.objectives for m in members]
     try:
-        k, rule = pick_plan(objectives, pick, weights)
+        k, rule = pick_plan(objectives, pick, weights, [m.sequence for m in members])
     except PickError as exc:
         fail(str(exc))
     title = (f"{sc.name} / {planner_id} / seed {seed}: {'selective ' if selective else ''}Pareto front "

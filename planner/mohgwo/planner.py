@@ -21,7 +21,7 @@ from planner.domain import (
 )
 from planner.mohgwo.front import Front, solve
 from planner.mohgwo.model import ModelError, check_ratings, ready
-from planner.mohgwo.pick import pick
+from planner.mohgwo.pick import RULES, pick
 
 
 class PlanFollower(PlannerBase):
@@ -72,7 +72,9 @@ class PlanFollower(PlannerBase):
         if not front.members:
             self._set_plan([])
             return
-        k, rule = pick([m.objectives for m in front.members], None, self.config.get("prefer"))
+        # A re-plan keeps the rule (not an index or a plan of the old front).
+        again = self.config.get("pick") if str(self.config.get("pick", "")).lower() in RULES else None
+        k, rule = pick([m.objectives for m in front.members], again, self.config.get("prefer"))
         self.chosen, self.pick_rule = k, rule
         self._set_plan(front.members[k].sequence)
 
@@ -152,9 +154,10 @@ class MohgwoPlanner(PlanFollower):
     ``iterations`` (40), ``archive`` (40); model ``selective`` (False: plans
     must complete the product, see :mod:`planner.mohgwo.model`),
     ``transition_time`` t_c (2.0 s), ``robot_complexity_weight`` (1.5),
-    ``human_complexity_weight`` (1.0); choice ``pick`` (front index) or
+    ``human_complexity_weight`` (1.0); choice ``pick`` (front index, a plan by
+    content such as ``"1R-2H-4R"``, or a rule ``expert`` / ``balanced``) or
     ``prefer`` (``"profit=1,cost=1,time=1"`` or a mapping), default the
-    balanced rule of :mod:`planner.mohgwo.pick`.
+    expert rule of :mod:`planner.mohgwo.pick` (002 Sec. IV).
     """
 
     id = "mohgwo-v1"
@@ -168,5 +171,6 @@ class MohgwoPlanner(PlanFollower):
             raise ModelError(problems[0])
         self.front = solve(product, self.config)
         objs = [m.objectives for m in self.front.members]
-        self.chosen, self.pick_rule = pick(objs, self.config.get("pick"), self.config.get("prefer"))
+        self.chosen, self.pick_rule = pick(objs, self.config.get("pick"), self.config.get("prefer"),
+                                           [m.sequence for m in self.front.members])
         self._set_plan(self.front.members[self.chosen].sequence)

@@ -163,7 +163,17 @@ def test_pick_rules() -> None:
     assert pick(objs, 2) == (2, "index")
     assert pick(objs, prefer="profit=1") == (0, "prefer")
     assert pick(objs, prefer={"cost": 1.0, "time": 1.0}) == (2, "prefer")
-    assert pick(objs) == (1, "balanced")
+    # 002 Sec. IV: the expert's benefit-cost trade-off f1 / f2 (2.0, 2.67, 2.0); the knee is still available.
+    assert pick(objs) == (1, "expert")
+    assert pick(objs, "balanced") == (1, "balanced")
+    assert pick([(10.0, 5.0, 9.0), (20.0, 10.0, 4.0)]) == (1, "expert")  # equal ratios: the shorter time
+    assert pick(objs, "2") == (2, "index")
+    plans = [(("1", "robot"),), (("1", "human"), ("2", "robot")), (("3", "human"),)]
+    assert pick(objs, "1h-2R", plans=plans) == (1, "plan")
+    with pytest.raises(PickError, match="not on this front"):
+        pick(objs, "1R-2R", plans=plans)
+    with pytest.raises(PickError, match="task id then R or H"):
+        pick(objs, "1X", plans=plans)
     with pytest.raises(PickError, match="out of range"):
         pick(objs, 3)
     for bad in ("profit", "speed=1", "cost=-1", "cost=0"):

@@ -33,7 +33,9 @@ def test_plan_writes_front_png_json_and_plan(tmp_path, capsys) -> None:
     model = build(product, selective=True)
     seq = [(model.ids.index(s["task"]), s["worker"]) for s in plan["sequence"]]
     f1, f2, f3 = model.objectives(seq)
-    assert (f1, f2, f3) == (plan["objectives"]["profit"], plan["objectives"]["cost"], plan["objectives"]["time"])
+    # The front stores objectives rounded to 9 decimals (planner/mohgwo/front.py).
+    assert tuple(round(x, 9) for x in (f1, f2, f3)) == (plan["objectives"]["profit"], plan["objectives"]["cost"],
+                                                          plan["objectives"]["time"])
     assert plan_file.read(out / "plan.json", product).tasks == tuple(s["task"] for s in plan["sequence"])
 
 
@@ -91,3 +93,26 @@ def test_interactive_pick_when_a_terminal_is_attached(tmp_path, monkeypatch, cap
     assert main(["plan", "-s", "control_box", "-p", "mohgwo-v1", "--out", str(tmp_path)]) == 0
     assert "chosen K = 1 (interactive)" in capsys.readouterr().out
     assert json.loads((tmp_path / "plan.json").read_text())["pick"]["rule"] == "interactive"
+
+
+PAPER_PLAN_002 = "1R-2H-4R-10H-12H-13H"  # 002 Sec. IV (step 4 read as task 10, see control_box.toml)
+
+
+def test_default_pick_is_the_papers_plan_and_pick_by_content_is_stable(capsys) -> None:
+    """002 Sec. IV: the expert's trade-off picks the paper's plan; a plan named by content is the
+    same plan at every seed while its index on the front changes."""
+    indices = set()
+    for seed in (0, 1, 2):
+        assert main(["plan", "-s", "control_box", "-p", "mohgwo-v1", "--seed", str(seed), "--json"]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        chosen = doc["front"][doc["chosen"]]
+        label = "-".join(s["task"] + s["worker"][0].upper() for s in chosen["sequence"])
+        assert doc["pick"]["rule"] == "expert" and label == PAPER_PLAN_002
+        assert main(["plan", "-s", "control_box", "-p", "mohgwo-v1", "--seed", str(seed), "--json",
+                     "--pick", PAPER_PLAN_002.lower().replace("-", ",")]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        assert doc["pick"]["rule"] == "plan"
+        assert [f"{a['task']}{a['worker'][0].upper()}" for a in doc["assignments"]] == PAPER_PLAN_002.split("-")
+        indices.add(doc["chosen"])
+    res = _run("plan", "-s", "control_box", "-p", "mohgwo-v1", "--pick", "1R-2H-9H")
+    assert res.returncode == 2 and "not on this front" in res.stderr and "Traceback" not in res.stderr
