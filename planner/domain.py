@@ -82,6 +82,8 @@ class CellSpec:
     working_range: tuple[float, float] = (0.0, 0.85)
     mode: Literal["parallel", "sequential"] = "parallel"
     cobot_may_remove_rusted: bool = False
+    # 000 Sec. V, Case II: finish one module before starting the next (planner/modules.py).
+    finish_modules: bool = False
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,7 @@ from planner.domain import (
     human_may_do,
     robot_may_do,
 )
+from planner.modules import finish_modules, module_allows_mask, module_masks
 from planner.predictor import PredictorError, make_predictor
 from planner.predictor.base import NonePredictor
 from planner.registry import PlannerError
@@ -75,8 +76,9 @@ class RHCPlanner(PlannerBase):
     """Exact N-step receding-horizon planner (000 Eq. 10-19); see the module docstring.
 
     Configuration: ``horizon`` (N, default 3 as in 000 Case I-II), ``predictor``
-    (``none``, ``rule-v1``, ``cnn-v1``) and ``predictor_config`` (passed to
-    ``planner.predictor.make_predictor``).
+    (``none``, ``rule-v1``, ``cnn-v1``), ``predictor_config`` (passed to
+    ``planner.predictor.make_predictor``) and ``finish_modules`` (000 Case II's
+    module rule, :mod:`planner.modules`; default: the cell's ``finish_modules``).
     """
 
     id = "rhc-v1"
@@ -113,7 +115,14 @@ class RHCPlanner(PlannerBase):
             for j in range(n):
                 if self._excl[j] >> i & 1:
                     self._excl[i] |= 1 << j
-        self._simple = not any(self._pred_any) and not any(self._excl)
+        # 000 Sec. V, Case II: finish one module before the next (planner/modules.py), when asked for.
+        try:
+            self._modules_on = finish_modules(product, self.config)
+        except ValueError as exc:
+            raise PlannerError(f"rhc-v1: {exc}") from exc
+        self._modmask, self._modmasks = module_masks(product)
+        self._modules_on = self._modules_on and len(self._modmasks) > 1
+        self._simple = not any(self._pred_any) and not any(self._excl) and not self._modules_on
         self._rusted = [t.rusted for t in tasks]
         self._sr1, self._sr2 = cell.sr1, cell.sr2
         self._full = (1 << n) - 1
@@ -186,12 +195,15 @@ class RHCPlanner(PlannerBase):
     # --- exact search ---------------------------------------------------------------------
 
     def _ready(self, i: int, done: int, taken: int) -> bool:
-        """000 Eq. (7) precedence on ``done``; 002 OR precedence and alternatives against ``taken``."""
+        """000 Eq. (7) precedence on ``done``; 002 OR precedence and alternatives against ``taken``;
+        the module rule of 000 Case II against ``taken``."""
         if self._pred[i] & ~done:
             return False
         if self._simple:
             return True
         if self._pred_any[i] and not self._pred_any[i] & done:
+            return False
+        if self._modules_on and not module_allows_mask(self._modmask[i], self._modmasks, taken):
             return False
         return not self._excl[i] & taken
 

@@ -180,6 +180,7 @@ CELL_FIELDS: dict[str, Any] = {
     "working_range": _vec(2),
     "mode": _enum("parallel", "sequential"),
     "cobot_may_remove_rusted": _bool,
+    "finish_modules": _bool,
 }
 
 PRODUCT_FIELDS: dict[str, tuple[Any, bool]] = {

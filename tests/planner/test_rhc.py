@@ -159,6 +159,18 @@ def test_toybox_case_i(predictor_id: str, horizon: int) -> None:
     assert by_task["4"]["end_s"] <= min(by_task[t]["start_s"] for t in "567") + 1e-9  # Rule II
 
 
+def test_toybox_case_i_rounds_as_000_fig_11() -> None:
+    """000 Case I with the re-chosen toybox: the robot removes screws 3, 4, 5 and 7 (Fig. 11 captions),
+    rounds 3R 1H 2H 4R 6H 7R 5R; the three-step plans of rounds 3 and 5 as the narrative states them."""
+    product = load("toybox").product
+    res = run_planner(product, "rhc-v1", seed=0, config={"horizon": 3, "predictor": "rule-v1"})
+    order = [f"{a['task']}{a['worker'][0].upper()}" for a in res.assignments]
+    assert order == ["3R", "1H", "2H", "4R", "6H", "7R", "5R"]
+    plans = {r["round"]: [d["task"] + d["worker"][0].upper() for d in r["decision"] + r["preview"]]
+             for r in res.rounds}
+    assert plans[3] == ["2H", "4R", "6H"] and plans[5] == ["6H", "7R", "5R"]
+
+
 @pytest.mark.parametrize("predictor_id", ["none", "rule-v1"])
 @pytest.mark.parametrize("horizon", [1, 3, 4])
 def test_hdd_case_ii(predictor_id: str, horizon: int) -> None:

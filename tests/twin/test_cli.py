@@ -29,7 +29,9 @@ def test_plan_hdd_greedy_json() -> None:
 
 def test_validate_cycle_one_line_exit_2(tmp_path: Path) -> None:
     text = (ROOT / "twin/scenarios/toybox.toml").read_text()
-    text = text.replace('robot_time = 10.0\nmodule = "lid"', 'robot_time = 10.0\nafter = ["4"]\nmodule = "lid"', 1)
+    edited = text.replace('robot_time = 6.0\nmodule = "lid"', 'robot_time = 6.0\nafter = ["4"]\nmodule = "lid"', 1)
+    assert edited != text
+    text = edited
     bad = tmp_path / "cyclic.toml"
     bad.write_text(text)
     r = twin("validate", str(bad))

@@ -52,7 +52,8 @@ def test_product_pose_moves_tasks() -> None:
     data["cell"]["product_pose"] = [0.45, 0.1, 0.0, 90.0]
     b = from_dict(data).product.task("1").position
     # 90 degrees about z: (x, y) -> (-y, x) in the product frame, then shifted.
-    assert b[0] == pytest.approx(0.45 - 0.04) and b[1] == pytest.approx(0.1 - 0.06)
+    # Screw 1 at (0.01, 0.06) in the toybox frame (toybox.toml).
+    assert b[0] == pytest.approx(0.45 - 0.06) and b[1] == pytest.approx(0.1 + 0.01)
     assert a != b
 
 
