@@ -10,9 +10,12 @@ comes next is the planner's choice (000 Case II rounds 1-14 take the actuator,
 then the platter, then the chip module, a choice of the planner's costs).
 
 The rule is off unless the cell asks for it (``CellSpec.finish_modules``,
-``finish_modules = true`` in a scenario's ``[cell]``); a planner may take
-``config["finish_modules"]`` to override the cell's setting. Pure functions
-only, so the admission rule book and the planners' own search call the same
+``finish_modules = true`` in a scenario's ``[cell]``); then it is a rule of
+the cell, checked by the rule book (:mod:`planner.rules`: admission kind
+``module``, and ``available`` / ``startable`` for every planner). A planner
+may also take ``config["finish_modules"] = true`` to plan by the rule in a
+cell that does not enforce it (``false`` cannot lift a cell's rule). Pure
+functions only, so the rule book and the planners' own search call the same
 rule: :func:`module_allows` on task ids, :func:`module_masks` /
 :func:`module_allows_mask` on the bit masks of a search.
 """
@@ -26,13 +29,11 @@ from planner.domain import Product, Task
 
 
 def finish_modules(product: Product, config: Mapping[str, Any] | None = None) -> bool:
-    """Whether the module rule applies: the planner's ``finish_modules`` option, else the cell's."""
+    """Whether the module rule applies: the cell's rule, or the planner's ``finish_modules`` option."""
     value = (config or {}).get("finish_modules")
-    if value is None:
-        return bool(product.cell.finish_modules)
-    if not isinstance(value, bool):
+    if value is not None and not isinstance(value, bool):
         raise ValueError(f"config.finish_modules: expected true or false, got {value!r}")
-    return value
+    return bool(product.cell.finish_modules) or bool(value)
 
 
 def open_modules(product: Product, taken: Iterable[str]) -> frozenset[str]:

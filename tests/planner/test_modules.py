@@ -63,12 +63,13 @@ def test_rhc_honours_the_rule_only_when_asked() -> None:
             assert runs == sorted(set(runs), key=runs.index) and len(runs) == 2   # each module once
         else:
             assert len(runs) > 2                               # a1 b1 b2 ... a2: A is interrupted
-    # The planner option overrides the cell's setting, both ways.
+    # The planner option switches the rule on in a cell without it; it cannot lift a cell's rule.
     on = run_planner(_product(False), "rhc-v1", config={"finish_modules": True})
     assert len(_modules_in_order(_product(False), [a["task"] for a in on.assignments])) == 2
     with pytest.raises(PlannerError, match="finish_modules"):
         make("rhc-v1", _product(True), {"finish_modules": "yes"})
-    assert finish_modules(_product(True), {"finish_modules": False}) is False
+    assert finish_modules(_product(True), {"finish_modules": False}) is True
+    assert finish_modules(_product(False), {}) is False
 
 
 def test_hdd_modules_one_at_a_time_as_000_case_ii() -> None:
@@ -82,3 +83,23 @@ def test_hdd_modules_one_at_a_time_as_000_case_ii() -> None:
     off = dataclasses.replace(product, cell=dataclasses.replace(product.cell, finish_modules=False))
     res_off = run_planner(off, "rhc-v1", config={"horizon": 3, "predictor": "rule-v1"})
     assert len(_modules_in_order(off, [a["task"] for a in res_off.assignments])) > 3
+
+
+def test_rule_book_admits_by_the_module_rule_for_every_planner() -> None:
+    from planner import rules
+    from planner.domain import Assignment, CellState, WorkerState
+
+    p = _product(True)
+    state = CellState(t=0.0, done=frozenset({"a1"}), remaining=("b1", "a2", "b2", "x"),
+                      workers={"human": WorkerState(False, (0.4, 0.0, 0.0)), "robot": WorkerState(False, (0.9, 0.6, 0.3))})
+    v = rules.admission(p, state, "human", "b1")
+    assert v is not None and v.kind == rules.ViolationKind.MODULE
+    assert rules.admission(p, state, "human", "a2") is None and rules.admission(p, state, "human", "x") is None
+    assert {t.id for t in rules.available_now(p, state)} == {"a2", "x"}
+    assert rules.admit(p, state, [Assignment("b2", "robot")])[1][0].kind == rules.ViolationKind.MODULE
+    # Planners that only ask the rule book finish one module at a time too.
+    hdd = load("hdd").product
+    for pid in ("greedy-v1", "stackelberg-v1"):
+        res = run_planner(hdd, pid, config={})
+        assert res.finished and not res.violations, (pid, res.violations)
+        assert len(_modules_in_order(hdd, [a["task"] for a in res.assignments])) == 3, pid
