@@ -56,8 +56,8 @@ def evaluate_weights(product: Product, planner_id: str, x: np.ndarray, seed: int
     planner = _planner(planner_id)
     planner.reset(product, cfg)
     res = evaluate(product, planner, planner_id=planner_id, seed=seed, record_latency=False)
-    bad = [v["kind"] for v in res.violations if v["kind"] in ("separation", "stalled", "invalid", "unsafe",
-                                                               "ability")]
+    # A breach of the safety range, or any rule the rule book refused (planner.rules); a stall is unfinished.
+    bad = [str(v.kind) for v in res.violations if str(v.kind) != "ssm"]
     if not res.finished or bad:
         return Outcome(res.makespan_s, res.safety_index, False, ",".join(bad) or "unfinished")
     return Outcome(res.makespan_s, res.safety_index, True)

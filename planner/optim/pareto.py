@@ -144,3 +144,19 @@ class Normaliser:
             return 0.0
         z = self(points)
         return hypervolume(z, tuple([ref] * z.shape[1]))
+
+
+# 001 Table 9: the paper's near-optimal solutions span T 85.7-97.4 s.
+TABLE9_SPAN = 97.4 / 85.7
+
+
+def near_optimal(points: np.ndarray, span: float = TABLE9_SPAN) -> np.ndarray:
+    """Mask of the (T, S) front members whose T is within ``span`` times the smallest T.
+
+    001 Table 11's "with optimisation" read as the near-optimal solutions Table 9 lists, not the long tail
+    of the front where S keeps falling at a large cost in T.
+    """
+    f = np.asarray(points, dtype=float)
+    if len(f) == 0:
+        return np.zeros(0, dtype=bool)
+    return f[:, 0] <= span * f[:, 0].min() + 1e-9

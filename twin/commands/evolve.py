@@ -201,6 +201,10 @@ def register(app: typer.Typer) -> None:
         handover_rate: float | None = typer.Option(None, "--handover-rate",
                                                       help="Hand over tasks whose learned failure rate exceeds R."),
         penalty_cost: float = typer.Option(0.1, "--penalty-cost", help="003 Sec. 4.3 penalty cost."),
+        layer_weight: float | None = typer.Option(
+            None, "--layer-weight",
+            help="Cross layers: any removable part may go, each later layer adds W to its score "
+                 "(003 Tables 4, 6); default strict layers (Sec. 4.1)."),
         as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
     ) -> None:
         """Run fdsp-v1's dual loop (003) over K products with hidden failures; write plots and the state."""
@@ -224,6 +228,10 @@ def register(app: typer.Typer) -> None:
         out_dir = out or Path("logs") / "evolve" / sc.name
         config: dict[str, Any] = {"penalty_cost": penalty_cost, "handover_after": handover_after or None,
                                   "handover_rate": handover_rate}
+        if layer_weight is not None:
+            if layer_weight < 0:
+                fail(f"--layer-weight: must be >= 0, got {layer_weight}")
+            config.update(strict_layers=False, layer_weight=layer_weight)
         planner = FDSPPlanner()
         planner.reset(product, {"seed": seed})
         if state is not None and state.exists():
