@@ -27,7 +27,7 @@ TABLE7 = {  # 001 Table 7, (Stackelberg, non-game) processes
     4: ("S2(C) S3(H) S1(C)", "S1(H) S2(C)"),
 }
 # Rows that are "same" today; a regression shows as a lower count.
-SAME_COUNT = {"000": 11, "001": 15, "002": 3, "003": 3}
+SAME_COUNT = {"000": 11, "001": 15, "002": 3, "003": 4}
 
 
 @pytest.fixture(scope="module")

@@ -180,7 +180,11 @@ def run_optimize(sc, planner_id: str, *, population: int, iterations: int, seed:
     table11 = None
     if runs > 0:
         rng = np.random.default_rng(seed + 7919)
-        picks = pso.archive.x[rng.integers(len(pso.archive), size=runs)]
+        # 001 Table 11 "with optimisation": the near-optimal solutions of Table 9, not the front's long tail.
+        from planner.optim.pareto import near_optimal
+
+        near = pso.archive.x[near_optimal(pso.archive.f)]
+        picks = near[rng.integers(len(near), size=runs)]
         table11 = {
             "with": _episodes(product, planner_id, picks, seed),
             "without": _episodes(product, planner_id, to_simplices(random_positions(rng, runs)), seed),
@@ -219,7 +223,8 @@ def _report(name: str, planner_id: str, s: dict, rows: list[dict], nsga) -> str:
         w, wo = t11["with"], t11["without"]
         p = PAPER_TABLE11
         lines += [f"## With and without optimised weights (001 Table 11), {w['runs']} runs each", "",
-                  "With: weights drawn from our Pareto set; without: weights drawn uniformly on the simplices. "
+                  "With: weights drawn from the near-optimal part of our Pareto set (T within Table 9's span, 97.4 / 85.7, "
+                  "of the smallest T); without: weights drawn uniformly on the simplices. "
                   "Acceptable = finished with no separation violation.", "",
                   "| | ours with | paper with | ours without | paper without |", "|---|---|---|---|---|",
                   f"| acceptable [%] | {w['ok_pct']:.1f} | {p['with']['ok']} | {wo['ok_pct']:.1f} | {p['without']['ok']} |",
