@@ -85,6 +85,7 @@ from hrc_errors import UserError
 from planner import rules
 from planner.base import PlannerBase
 from planner.config_keys import Key
+from planner.modules import module_allows
 from planner.domain import (
     CONTACT_KINDS,
     Assignment,
@@ -453,6 +454,9 @@ class FDSPPlanner(PlannerBase):
         assert m is not None
         free = m.allowed & (blocked == 0)
         ready = present & precedence_ready(done, m.after_mat, m.any_mat)
+        module_ok = getattr(self, "_module_ok", None)
+        if module_ok is not None:
+            ready = ready & module_ok
         cand = ready & free.any(axis=1)
         if not cand.any() and ready.any():
             # Interlocked description: fall back to precedence and the least-blocked direction.
@@ -460,7 +464,8 @@ class FDSPPlanner(PlannerBase):
             counts = np.where(m.allowed, blocked, 10 ** 6)
             free = free | (counts == counts.min(axis=1, keepdims=True))
         if self.cfg["strict_layers"] and cand.any():
-            cand = cand & (m.layer_of <= m.layer_of[present].min())
+            open_ = present if module_ok is None or not (present & module_ok).any() else present & module_ok
+            cand = cand & (m.layer_of <= m.layer_of[open_].min())
         return cand, free
 
     def _blocked(self, present: np.ndarray) -> np.ndarray:
@@ -520,6 +525,10 @@ class FDSPPlanner(PlannerBase):
         gone = self._gone(set(state.done) | set(state.in_progress))
         present = ~done_mask & ~gone
         self.present, self.done_mask = present, done_mask
+        self._module_ok = None
+        if product.cell.finish_modules:  # 000 Sec. V Case II, a rule of the cell (planner/modules.py)
+            taken = set(state.done) | set(state.in_progress)
+            self._module_ok = np.array([module_allows(t, product, taken) for t in product.tasks], dtype=bool)
         pool = np.array([i for i in (product.index(t) for t in state.remaining) if not gone[i]], dtype=int)
         rows, free = self._candidates(present, pool, done_mask)
         free_workers = state.free_workers()

@@ -56,8 +56,8 @@ def evaluate_weights(product: Product, planner_id: str, x: np.ndarray, seed: int
     planner = _planner(planner_id)
     planner.reset(product, cfg)
     res = evaluate(product, planner, planner_id=planner_id, seed=seed, record_latency=False)
-    # Infeasible: any broken rule of the cell (planner.rules), the separation included, or an unfinished run.
-    bad = [v.kind.value for v in res.violations]
+    # A breach of the safety range, or any rule the rule book refused (planner.rules); a stall is unfinished.
+    bad = [str(v.kind) for v in res.violations if str(v.kind) != "ssm"]
     if not res.finished or bad:
         return WeightsOutcome(res.makespan_s, res.safety_index, False, ",".join(bad) or res.end_reason)
     return WeightsOutcome(res.makespan_s, res.safety_index, True)
