@@ -150,6 +150,41 @@ class RunFinished(Record):
 
 
 @dataclass(frozen=True)
+class SupervisorAction(Record):
+    """A supervisor's intervention or parameter change (``/supervisor`` in MCAP).
+
+    Only simulated facts: who (the WebSocket client's id and the name it gave), what, the outcome. The
+    wall-clock moment of each action goes to the ``supervisor_wall_clock`` metadata record, so a scripted
+    supervisor gives the same payloads on every run with the same seed.
+    """
+
+    kind: ClassVar[str] = "supervisor"
+    seq: int
+    client_id: int
+    client: str
+    action: str  # approve | veto | reassign | pause | resume | hazard | param | timeout
+    accepted: bool
+    detail: str = ""
+    round: int | None = None
+    task: str | None = None
+    worker: str | None = None
+    value: Any = None
+
+    @property
+    def level(self) -> int:  # type: ignore[override]
+        return 2 if self.accepted else 3
+
+    def text(self) -> str:
+        what = " ".join(str(x) for x in (self.action, self.task, self.worker) if x)
+        if self.value is not None:
+            what += f" = {self.value}"
+        if self.round is not None:
+            what += f" (round {self.round})"
+        return f"supervisor {self.client or self.client_id}: {what}: " + (
+            "accepted" if self.accepted else f"refused: {self.detail}")
+
+
+@dataclass(frozen=True)
 class CanFrame:
     """A CAN frame on the screwdriver bus, stamped with simulated time."""
 

@@ -124,6 +124,8 @@ class Twin:
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
+        # Human-on-the-loop (twin.live.Supervision): paces and pauses the loop, gates every decision.
+        self.supervisor = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
 
@@ -250,7 +252,10 @@ class Twin:
                 return "finished"
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
-            if self._need_round and self._free_workers() and self.remaining:
+            held = self.supervisor is not None and self.supervisor.tick(self, t)
+            if held:
+                self.override = 0.0  # paused by the supervisor: the robot holds, no round starts
+            if self._need_round and self._free_workers() and self.remaining and not held:
                 self._round(t)
             self._step(n)
             n += 1
@@ -325,10 +330,23 @@ class Twin:
             "cost": decision.cost, "latency_ms": latency_ms, "predicted_human": predicted,
         })
         self._emit(t, rec)
+        assignments, vetoed = self._supervisor_gate(assignments, state, t)
         for a in assignments:
             self._dispatch(a, t, predicted if a.worker == "human" else None, predicted_dir)
-        # Until something changes (a task ends) there is nothing new to decide.
-        self._need_round = False
+        # Until something changes (a task ends, a veto) there is nothing new to decide.
+        self._need_round = bool(vetoed)
+
+    def _supervisor_gate(self, assignments: list[Assignment], state: CellState,
+                         t: float) -> tuple[list[Assignment], list[Assignment]]:
+        """Pending decision -> supervisor -> (approved or reassigned, vetoed). A vetoed task stays in the pool
+        and the planner hears the veto through ``observe``, as a failure of that worker."""
+        if self.supervisor is None or not assignments:
+            return assignments, []
+        go, vetoed = self.supervisor.gate(self, assignments, state, t)
+        for a in vetoed:
+            self.failures.append(Failure(a.task, a.worker, "vetoed by the supervisor", t))  # type: ignore[arg-type]
+            self.planner.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))  # type: ignore[arg-type]
+        return go, vetoed
 
     def _admissible(self, assignments, free: list[str], t: float) -> list[Assignment]:
         ok: list[Assignment] = []
@@ -561,7 +579,8 @@ class Twin:
         if self.cfg.rerun:
             from twin.recorder.rerun_sink import RerunSink
 
-            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
+            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
+                                   serve=getattr(self.supervisor, "rerun_serve", None)))
         self.recorder = Recorder(sinks)
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
@@ -608,7 +627,8 @@ class Twin:
             time_in_stop_s=self.monitor.time_in_stop_steps * self.h, wall_s=wall, interrupted=interrupted,
             finished=reason == "finished", reason=reason,
             extra={"run_id": self.run_id, "mode": self.product.cell.mode, "setup_s": round(self.setup_s, 6),
-                   "can_stats": dict(getattr(self.driver, "stats", {}) or {})},
+                   "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
+                   **(self.supervisor.finish(self) if self.supervisor is not None else {})},
         )
         try:
             if self.recorder is not None:

@@ -60,7 +60,7 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
     return sc, cfg
 
 
-def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
+def run_twin(scenario: str, *, out=None, quiet=False, live=None, **kw) -> dict[str, Any]:
     from twin.cli import fail
     from twin.orchestrator import Twin, TwinError
 
@@ -76,6 +76,39 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
         fail(f"{sc.path}: {exc}")
     except PlanError as exc:
         fail(str(exc))
+    server = _serve(twin, live, console) if live is not None else None
+    try:
+        summary = _run(twin, sc, cfg, quiet, console)
+    finally:
+        if server is not None:
+            server.stop()
+    print_summary(summary, out_dir)
+    if summary["interrupted"]:
+        import typer
+
+        raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
+    return summary
+
+
+def _serve(twin, live, console):
+    """``--live``: the Foxglove WebSocket server (and the Rerun gRPC server) for this run."""
+    from twin.cli import fail
+    from twin.live import start
+
+    try:
+        server = start(twin, live)
+    except Exception as exc:  # noqa: BLE001 - a taken port or a bad address is the user's input
+        fail(f"--bind {live.bind} --port {live.port}: cannot serve: {exc}")
+    console.print(f"live: ws://{live.bind}:{server.port} (Foxglove WebSocket; open it in Foxglove or Lichtblick)",
+                  highlight=False, soft_wrap=True)
+    if twin.supervisor.rerun_serve:
+        host, port = twin.supervisor.rerun_serve
+        console.print(f"live: rerun --connect rerun+http://{host}:{port}/proxy (Rerun viewer)", highlight=False,
+                      soft_wrap=True)
+    return server
+
+
+def _run(twin, sc, cfg, quiet, console) -> dict[str, Any]:
     if quiet:
         summary = twin.run()
     else:
@@ -88,11 +121,6 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
 
             summary = twin.run(progress)
             bar.update(job, completed=100.0, status=f"sim {summary['sim_time_s']:.1f} s")
-    print_summary(summary, out_dir)
-    if summary["interrupted"]:
-        import typer
-
-        raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
     return summary
 
 

@@ -29,6 +29,19 @@ def register(app: typer.Typer) -> None:
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+        live: bool = typer.Option(False, "--live", help="Serve the run live over the Foxglove WebSocket protocol "
+                                                        "(and Rerun gRPC) with supervisor controls."),
+        bind: str = typer.Option("127.0.0.1", "--bind", help="--live: address to serve on (loopback by default)."),
+        port: int = typer.Option(8765, "--port", help="--live: Foxglove WebSocket port (0: any free port)."),
+        speed: float = typer.Option(1.0, "--speed", help="--live: simulated seconds per wall second (0: unpaced)."),
+        supervise: bool = typer.Option(False, "--supervise", help="--live: every decision waits for approval."),
+        supervise_timeout: float = typer.Option(30.0, "--supervise-timeout",
+                                                help="--supervise: wall seconds to wait for a verdict."),
+        supervise_default: str = typer.Option("approve", "--supervise-default",
+                                              help="--supervise: approve or veto when the wait expires."),
+        veto_window: float = typer.Option(0.0, "--veto-window",
+                                          help="--live without --supervise: wall seconds to veto a decision."),
+        rerun_port: int = typer.Option(9876, "--rerun-port", help="--live: Rerun gRPC port for a live viewer (0: off)."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
         from twin.cli import fail
@@ -42,6 +55,27 @@ def register(app: typer.Typer) -> None:
             fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
         if horizon is not None and horizon < 1:
             fail(f"--horizon: must be >= 1, got {horizon}")
-        run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+        live_opts = None
+        if live:
+            from twin.live import LiveOptions
+
+            if not 0 <= port <= 65535:
+                fail(f"--port: expected 0..65535, got {port}")
+            if not 0 <= rerun_port <= 65535:
+                fail(f"--rerun-port: expected 0..65535, got {rerun_port}")
+            if not speed >= 0:
+                fail(f"--speed: expected a number >= 0, got {speed}")
+            if not supervise_timeout > 0:
+                fail(f"--supervise-timeout: expected seconds > 0, got {supervise_timeout}")
+            if supervise_default not in ("approve", "veto"):
+                fail(f"--supervise-default: expected approve or veto, got {supervise_default!r}")
+            if not veto_window >= 0:
+                fail(f"--veto-window: expected seconds >= 0, got {veto_window}")
+            live_opts = LiveOptions(bind=bind, port=port, speed=speed, supervise=supervise,
+                                    timeout_s=supervise_timeout, default_action=supervise_default,
+                                    veto_window_s=veto_window, rerun_port=rerun_port)
+        elif supervise or veto_window:
+            fail("--supervise / --veto-window: need --live")
+        run_twin(live=live_opts, scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)

@@ -5,7 +5,7 @@ robot link, the TCP and the hand), ``/scene`` (``foxglove.SceneUpdate``: tasks
 coloured by state, the hand's safety sphere, the robot's protective sphere),
 ``/log`` (``foxglove.Log``), and JSON channels ``/events`` (every record of
 the event vocabulary, for offline review), ``/planner/decision``, ``/kpi``,
-``/can`` and ``/human``. The resolved scenario and configuration are MCAP
+``/can``, ``/human`` and ``/supervisor`` (interventions, ``twin.live``). The resolved scenario and configuration are MCAP
 metadata records (``scenario``, ``config``), so a run can be reproduced from
 its log alone. Log times are simulated time in nanoseconds.
 """
@@ -30,7 +30,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
 
-from twin.events import CanFrame, DecisionMade, Frame, Record
+from twin.events import CanFrame, DecisionMade, Frame, Record, SupervisorAction
 
 WORLD = "world"
 STATE_COLOURS = {
@@ -40,6 +40,7 @@ STATE_COLOURS = {
     "failed": (1.0, 0.2, 0.1, 1.0),
 }
 
+PROTOBUF_TOPICS = (("/tf", FrameTransforms), ("/scene", SceneUpdate), ("/log", Log))
 JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     "/events": {"type": "object", "properties": {"kind": {"type": "string"}, "t_s": {"type": "number"}},
                 "required": ["kind", "t_s"]},
@@ -54,6 +55,11 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
         "t_s": {"type": "number"}, "id": {"type": "integer"}, "name": {"type": "string"},
         "direction": {"type": "string"}, "data_hex": {"type": "string"}, "signals": {"type": "object"}}},
     "/human": {"type": "object", "properties": {"t_s": {"type": "number"}}},
+    "/supervisor": {"type": "object", "properties": {
+        "t_s": {"type": "number"}, "seq": {"type": "integer"}, "client_id": {"type": "integer"},
+        "client": {"type": "string"}, "action": {"type": "string"}, "accepted": {"type": "boolean"},
+        "detail": {"type": "string"}, "round": {"type": ["integer", "null"]}, "task": {"type": ["string", "null"]},
+        "worker": {"type": ["string", "null"]}}, "required": ["t_s", "action", "accepted"]},
 }
 
 
@@ -75,7 +81,7 @@ class McapSink:
         self.writer.start(profile="", library="hrc-twin")
         self.channels: dict[str, int] = {}
         self.seq: dict[str, int] = {}
-        for topic, cls in (("/tf", FrameTransforms), ("/scene", SceneUpdate), ("/log", Log)):
+        for topic, cls in PROTOBUF_TOPICS:
             sid = register_schema(self.writer, cls)
             self.channels[topic] = self.writer.register_channel(topic=topic, message_encoding="protobuf",
                                                                 schema_id=sid)
@@ -92,6 +98,8 @@ class McapSink:
         self._tf: FrameTransforms | None = None
         self._scene_msg: SceneUpdate | None = None
         self.messages = 0
+        # ``tap(topic, log_time_ns, data)`` sees every message as written (the live server, ``twin.live``).
+        self.tap = None
 
     # -- plumbing ------------------------------------------------------------------------
     def _write(self, topic: str, t: float, data: bytes) -> None:
@@ -100,6 +108,8 @@ class McapSink:
         ns = _ns(t)
         self.writer.add_message(channel_id=self.channels[topic], log_time=ns, publish_time=ns, data=data, sequence=n)
         self.messages += 1
+        if self.tap is not None:
+            self.tap(topic, ns, data)
 
     def _json(self, topic: str, t: float, obj: dict[str, Any]) -> None:
         self._write(topic, t, json.dumps(obj, separators=(",", ":"), sort_keys=True).encode())
@@ -120,6 +130,8 @@ class McapSink:
         self._json("/events", t, payload)
         if isinstance(record, DecisionMade):
             self._json("/planner/decision", t, payload)
+        elif isinstance(record, SupervisorAction):
+            self._json("/supervisor", t, payload)
         log = Log(timestamp=_stamp(t), level=record.level, message=record.text(), name=record.kind)
         self._write("/log", t, log.SerializeToString())
 

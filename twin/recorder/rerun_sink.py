@@ -38,10 +38,14 @@ def _package_root() -> str:
 
 class RerunSink:
     def __init__(self, path: Path, run_id: str, task_positions: dict[str, tuple[float, float, float]],
-                 urdf_path: Path | None = None):
+                 urdf_path: Path | None = None, serve: tuple[str, int] | None = None):
         self.path = Path(path)
         self.rec = rr.RecordingStream("hrc-twin", recording_id=run_id)
-        self.rec.save(str(self.path))
+        if serve is None:
+            self.rec.save(str(self.path))
+        else:  # live: the file, and a gRPC server on ``serve`` = (bind address, port) for a live viewer
+            self.grpc = rr.GrpcServerSink(serve[0], serve[1], server_memory_limit="512MiB")
+            self.rec.set_sinks(rr.FileSink(str(self.path)), self.grpc)
         self.task_ids = list(task_positions)
         self.task_xyz = np.array([task_positions[t] for t in self.task_ids], dtype=np.float32)
         self.urdf_path = urdf_path

@@ -1,0 +1,24 @@
+"""Live human-on-the-loop supervision: the Foxglove WebSocket server, the supervisor gate, scripted policies.
+
+``start(twin, options)`` serves a twin before its run; ``Supervision`` is the
+gate the orchestrator calls at every decision and macro step; ``FoxgloveClient``
+and ``twin.live.policy`` are the client side (``twin supervise``).
+"""
+
+from __future__ import annotations
+
+from twin.live.session import LiveOptions, Supervision
+
+__all__ = ["LiveOptions", "Supervision", "start"]
+
+
+def start(twin, options: LiveOptions):
+    """Attach a supervisor gate to ``twin`` and serve it; returns the ``LiveServer`` (``stop()`` after the run)."""
+    from twin.live.server import LiveServer
+
+    session = Supervision(options)
+    session.attach(twin)
+    server = LiveServer(session, host=options.bind, port=options.port, name=twin.run_id)
+    if options.rerun_port and twin.cfg.rerun and twin.cfg.logging:
+        session.rerun_serve = (options.bind, options.rerun_port)
+    return server

@@ -1,0 +1,169 @@
+"""The live server: the running twin over the Foxglove WebSocket protocol (foxglove-sdk).
+
+Every message the MCAP sink writes goes out on a channel of the same topic,
+encoding and schema, with the same bytes and the simulated log time, so
+Foxglove or Lichtblick shows the live run with the layout shipped for the
+recording (``twin/assets/foxglove_layout.json``). On top:
+
+- services ``/supervisor/approve``, ``/supervisor/veto``, ``/supervisor/reassign``,
+  ``/supervisor/pause``, ``/supervisor/resume``, ``/supervisor/hazard`` and
+  ``/supervisor/param``: a JSON request (``{"round": 3, "task": "s1",
+  "worker": "human", "for_s": 2.0, "name": "SR1", "value": 0.2, "client":
+  "a name"}``, fields as the command needs), a JSON answer ``{"ok", "detail",
+  "seq", "t_s"}``;
+- the same commands on the client-publish topic ``/supervisor/command``
+  (``{"op": "veto", ...}``) for clients without services (Foxglove's Publish
+  panel); the answer comes back as a status message;
+- the SSM values ``T_r``, ``T_s``, ``C``, ``Z``, ``SR1``, ``SR2`` as
+  parameters (Foxglove's Parameters panel), range-checked;
+- ``/supervisor/pending`` (live only, not in the MCAP): the decision waiting
+  for a verdict, re-sent every 0.25 s while it waits.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import foxglove
+from foxglove import Channel, Context, Schema
+from foxglove.websocket import (
+    Capability,
+    Client,
+    ClientChannel,
+    MessageSchema,
+    Parameter,
+    Service,
+    ServiceRequest,
+    ServiceSchema,
+    StatusLevel,
+)
+from mcap_protobuf.schema import build_file_descriptor_set
+
+from twin.live.params import PARAMS
+from twin.live.session import Supervision
+from twin.recorder.mcap_sink import JSON_SCHEMAS, PROTOBUF_TOPICS
+
+SERVICE_OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
+COMMAND_TOPIC = "/supervisor/command"
+PENDING_TOPIC = "/supervisor/pending"
+REQUEST_SCHEMA = {"type": "object", "properties": {
+    "round": {"type": "integer"}, "task": {"type": "string"}, "worker": {"type": "string", "enum": ["human", "robot"]},
+    "for_s": {"type": "number"}, "name": {"type": "string", "enum": list(PARAMS)}, "value": {"type": "number"},
+    "client": {"type": "string"}}}
+RESPONSE_SCHEMA = {"type": "object", "properties": {
+    "ok": {"type": "boolean"}, "detail": {"type": "string"}, "seq": {"type": "integer"}, "t_s": {"type": "number"}}}
+PENDING_SCHEMA = {"type": "object", "properties": {"round": {"type": "integer"}, "t_s": {"type": "number"},
+                                                   "assignments": {"type": "array"}}}
+REPLY_TIMEOUT_S = 15.0
+
+
+def mcap_schemas() -> dict[str, tuple[str, Schema]]:
+    """topic -> (message encoding, schema): exactly what ``McapSink`` registers in the MCAP."""
+    out: dict[str, tuple[str, Schema]] = {}
+    for topic, cls in PROTOBUF_TOPICS:
+        out[topic] = ("protobuf", Schema(name=cls.DESCRIPTOR.full_name, encoding="protobuf",
+                                         data=build_file_descriptor_set(cls).SerializeToString()))
+    for topic, schema in JSON_SCHEMAS.items():
+        out[topic] = ("json", Schema(name=topic.strip("/").replace("/", "."), encoding="jsonschema",
+                                     data=json.dumps(schema).encode()))
+    return out
+
+
+def _json_schema(name: str, obj: dict[str, Any]) -> MessageSchema:
+    return MessageSchema(encoding="json", schema=Schema(name=name, encoding="jsonschema", data=json.dumps(obj).encode()))
+
+
+class LiveServer:
+    def __init__(self, session: Supervision, *, host: str, port: int, name: str):
+        self.session = session
+        self.ctx = Context()
+        self.channels: dict[str, Channel] = {}
+        for topic, (encoding, schema) in mcap_schemas().items():
+            self.channels[topic] = Channel(topic, schema=schema, message_encoding=encoding, context=self.ctx)
+        self.pending = Channel(PENDING_TOPIC, schema=Schema(name="supervisor.pending", encoding="jsonschema",
+                                                            data=json.dumps(PENDING_SCHEMA).encode()),
+                               message_encoding="json", context=self.ctx)
+        schema = ServiceSchema(name="hrc_twin.SupervisorCommand", request=_json_schema("supervisor.request", REQUEST_SCHEMA),
+                               response=_json_schema("supervisor.response", RESPONSE_SCHEMA))
+        services = [Service(f"/supervisor/{op}", schema=schema, handler=self._service(op)) for op in SERVICE_OPS]
+        self._client_topics: dict[tuple[int, int], str] = {}
+        self._last_time_ns = -1
+        self.server = foxglove.start_server(
+            name=name, host=host, port=port, context=self.ctx, server_listener=self,
+            capabilities=[Capability.ClientPublish, Capability.Parameters, Capability.Services, Capability.Time],
+            supported_encodings=["json"], services=services, session_id=name,
+        )
+        session.server = self
+        session.publish = self.publish
+
+    @property
+    def port(self) -> int:
+        return self.server.port
+
+    # -- out ------------------------------------------------------------------------------
+    def mirror(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        ch = self.channels.get(topic)
+        if ch is not None:
+            ch.log(data, log_time=log_time_ns)
+        if topic == "/kpi" and log_time_ns > self._last_time_ns:
+            self._last_time_ns = log_time_ns
+            self.server.broadcast_time(log_time_ns)
+
+    def publish(self, topic: str, payload: dict[str, Any]) -> None:
+        if topic == PENDING_TOPIC:
+            self.pending.log(json.dumps(payload, sort_keys=True).encode(), log_time=int(round(payload["t_s"] * 1e9)))
+
+    def stop(self) -> None:
+        self.server.stop()
+
+    # -- in ---------------------------------------------------------------------------------
+    def _ask(self, op: str, args: dict[str, Any], client_id: int) -> dict[str, Any]:
+        fut = self.session.submit(op, args, client_id, str(args.get("client", "")))
+        try:
+            return fut.result(timeout=REPLY_TIMEOUT_S)
+        except TimeoutError:
+            return {"ok": False, "detail": "the twin did not answer in time"}
+
+    def _service(self, op: str):
+        def handler(req: ServiceRequest) -> bytes:
+            try:
+                args = json.loads(req.payload or b"{}")
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"{req.service_name}: the request is not JSON ({exc})") from None
+            if not isinstance(args, dict):
+                raise ValueError(f"{req.service_name}: the request must be a JSON object")
+            return json.dumps(self._ask(op, args, req.client_id), sort_keys=True).encode()
+
+        return handler
+
+    # ServerListener
+    def on_client_advertise(self, client: Client, channel: ClientChannel) -> None:
+        self._client_topics[(client.id, channel.id)] = channel.topic
+
+    def on_client_unadvertise(self, client: Client, client_channel_id: int) -> None:
+        self._client_topics.pop((client.id, client_channel_id), None)
+
+    def on_message_data(self, client: Client, client_channel_id: int, data: bytes) -> None:
+        if self._client_topics.get((client.id, client_channel_id)) != COMMAND_TOPIC:
+            return
+        try:
+            args = json.loads(data)
+            op = str(args.pop("op"))
+        except (json.JSONDecodeError, KeyError, AttributeError, TypeError):
+            self.server.publish_status(f"{COMMAND_TOPIC}: expected a JSON object with an 'op'", StatusLevel.Warning)
+            return
+        reply = self._ask(op, args, client.id)
+        level = StatusLevel.Info if reply.get("ok") else StatusLevel.Warning
+        self.server.publish_status(f"{op}: {'accepted' if reply.get('ok') else 'refused: ' + reply['detail']}", level)
+
+    def on_get_parameters(self, client: Client, param_names: list[str], request_id: str | None = None) -> list[Parameter]:
+        values = self.session.parameters()
+        return [Parameter(k, value=float(v)) for k, v in values.items() if not param_names or k in param_names]
+
+    def on_set_parameters(self, client: Client, parameters: list[Parameter],
+                          request_id: str | None = None) -> list[Parameter]:
+        for p in parameters:
+            self._ask("param", {"name": p.name, "value": p.get_value()}, client.id)
+        values = self.session.parameters()
+        return [Parameter(k, value=float(v)) for k, v in values.items()]

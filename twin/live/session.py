@@ -1,0 +1,390 @@
+"""The supervisor gate: human-on-the-loop control of a running twin.
+
+The orchestrator calls two methods of the :class:`Supervision` it is given:
+
+- ``tick(twin, t)`` once per macro step: applies the commands that arrived
+  (from the live server's threads), paces simulated time to the wall clock
+  (``speed``), and answers whether the cell is paused. A paused cell keeps
+  its clock, its operator and its recording running, but starts no round and
+  holds the robot (speed override 0), so the log shows the pause as simulated
+  time in which no task is dispatched and the robot makes no progress.
+- ``gate(twin, assignments, state, t)`` between the planner's decision and its
+  dispatch: the pending decision is approved, vetoed or reassigned. With
+  ``supervise`` every round waits for a verdict (``timeout_s``, then the
+  default action); otherwise a decision goes ahead unless vetoed within
+  ``veto_window_s`` (default 0: it goes ahead at once). A vetoed task goes back
+  to the pool and the planner hears it through ``observe`` as a failure of
+  that worker; a reassign is admitted only if the cell's rules allow it.
+
+Every command, accepted or refused, becomes a ``SupervisorAction`` on the
+run's event stream (``/supervisor`` in MCAP) stamped with simulated time; the
+wall-clock moment goes to the ``supervisor_wall_clock`` metadata record.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from collections import Counter
+from concurrent.futures import Future
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from planner.domain import Assignment, available, may_do
+from twin.events import SupervisorAction
+from twin.live.params import PARAMS, check
+from twin.safety import SafetyMonitor
+
+OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
+REFUSAL_REASONS = {"human": "hazardous task for the human", "robot": "task the cobot may not do"}
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    bind: str = "127.0.0.1"
+    port: int = 8765
+    speed: float = 1.0  # simulated seconds per wall second; 0 = as fast as it runs
+    supervise: bool = False
+    timeout_s: float = 30.0  # --supervise: wall seconds a decision waits for a verdict
+    default_action: str = "approve"  # when it expires: approve or veto
+    veto_window_s: float = 0.0  # without --supervise: wall seconds to veto a decision before it goes ahead
+    rerun_port: int = 9876  # Rerun gRPC server for a live viewer on the bind address; 0: none
+
+
+@dataclass
+class Command:
+    op: str
+    args: dict[str, Any]
+    client_id: int = 0
+    client: str = ""
+    received: float = field(default_factory=time.perf_counter)
+    reply: Future = field(default_factory=Future)
+
+
+class SupervisedMonitor(SafetyMonitor):
+    """The SSM monitor with the supervisor's safety ranges in force.
+
+    The FMU reports the scenario's SR1 or SR2 (001 Eq. (1): SR2 while working
+    on a rusted screw); the monitor substitutes the live values for them.
+    """
+
+    def __init__(self, base: SafetyMonitor, sr1: float, sr2: float):
+        super().__init__(base.config)
+        self.__dict__.update({k: v for k, v in base.__dict__.items() if k != "config"})
+        self.scenario_sr = (sr1, sr2)
+        self.sr1, self.sr2 = sr1, sr2
+
+    def check(self, separation, v_h, v_r, safety_range, robot_active):
+        s1, s2 = self.scenario_sr
+        rusted = s2 > s1 and safety_range >= s2 - 1e-9
+        return super().check(separation, v_h, v_r, self.sr2 if rusted else self.sr1, robot_active)
+
+
+class Supervision:
+    """Owned by one run; commands come from any thread, everything else runs on the twin's thread."""
+
+    def __init__(self, options: LiveOptions):
+        self.opts = options
+        self.commands: queue.Queue[Command] = queue.Queue()
+        self.paused = False
+        self.pause_until: float | None = None
+        self.pause_by: tuple[int, str] = (0, "")
+        self.hazardous: dict[str, tuple[int, str]] = {}
+        self.pending: dict[str, Any] | None = None
+        self.counts: Counter[str] = Counter()
+        self.refused: Counter[str] = Counter()
+        self.seq = 0
+        self.wall: list[dict[str, Any]] = []
+        self.publish = None  # server hook: publish(topic, payload) for live-only prompts
+        self.server = None  # the LiveServer mirroring the MCAP
+        self.rerun_serve: tuple[str, int] | None = None  # (bind, port) of the Rerun gRPC server
+        self.closed = False
+        self._twin = None
+        self._t = 0.0
+        self._wall0: float | None = None
+        self._sim0 = 0.0
+        self._speed = options.speed
+        self._lock = threading.Lock()
+
+    # -- from other threads -------------------------------------------------------------
+    def submit(self, op: str, args: dict[str, Any] | None = None, client_id: int = 0, client: str = "") -> Future:
+        cmd = Command(op, dict(args or {}), client_id, client)
+        with self._lock:
+            if self.closed:
+                cmd.reply.set_result({"ok": False, "detail": "the run has ended"})
+            else:
+                self.commands.put(cmd)
+        return cmd.reply
+
+    def parameters(self) -> dict[str, float]:
+        twin = self._twin
+        if twin is None:
+            return {}
+        c = twin.monitor.config
+        return {"T_r": c.t_react, "T_s": c.t_stop, "C": c.intrusion, "Z": c.uncertainty,
+                "SR1": twin.monitor.sr1, "SR2": twin.monitor.sr2}
+
+    # -- wiring ---------------------------------------------------------------------------
+    def attach(self, twin) -> None:
+        cell = twin.product.cell
+        twin.monitor = SupervisedMonitor(twin.monitor, cell.sr1, cell.sr2)
+        twin.supervisor = self
+        self._twin = twin
+
+    # -- the orchestrator's hooks -----------------------------------------------------------
+    def tick(self, twin, t: float) -> bool:
+        """Once per macro step, before the round: commands, pacing, pause. True while paused."""
+        self._t = t
+        if self._wall0 is None:
+            self._wall0, self._sim0 = time.perf_counter(), t
+            self._tap(twin)
+        self._drain(twin, t)
+        if self.paused and self.pause_until is not None and t >= self.pause_until - 1e-9:
+            cid, name = self.pause_by
+            self._resume(twin, t, cid, name, "after the pause's simulated duration")
+        # Unpaced (speed 0) runs as fast as it can, but a pause then runs on the wall clock: it would race
+        # through simulated time otherwise.
+        speed = self.opts.speed if self.opts.speed > 0 or not self.paused else 1.0
+        if speed != self._speed:
+            self._wall0, self._sim0, self._speed = time.perf_counter(), t, speed
+        if speed > 0:
+            while True:
+                ahead = self._wall0 + (t - self._sim0) / speed - time.perf_counter()
+                if ahead <= 0:
+                    break
+                time.sleep(min(ahead, 0.02))
+                self._drain(twin, t)
+        return self.paused
+
+    def gate(self, twin, assignments: list[Assignment], state, t: float) -> tuple[list[Assignment], list[Assignment]]:
+        """The pending decision -> (dispatched, vetoed)."""
+        self._drain(twin, t)
+        verdicts: dict[str, tuple[str, Assignment]] = {}
+        for a in assignments:
+            if a.worker == "human" and a.task in self.hazardous:
+                cid, name = self.hazardous[a.task]
+                self._record(twin, t, cid, name, "veto", True, "task marked hazardous by the supervisor",
+                             round=state.round, task=a.task, worker=a.worker)
+                verdicts[a.task] = ("veto", a)
+        live = [a for a in assignments if a.task not in verdicts]
+        wait = self.opts.timeout_s if self.opts.supervise else self.opts.veto_window_s
+        if live and wait > 0:
+            self.pending = {"round": state.round, "t": t, "assignments": live, "verdicts": verdicts,
+                            "free": list(state.free_workers()), "state": state}
+            waited0 = time.perf_counter()
+            deadline = waited0 + wait
+            next_prompt = 0.0
+            while any(a.task not in verdicts for a in live):
+                now = time.perf_counter()
+                if now >= deadline:
+                    break
+                if now >= next_prompt:
+                    self._prompt(twin, t, deadline - now)
+                    next_prompt = now + 0.25
+                self._drain(twin, t, block=min(0.05, deadline - now))
+            self.pending = None
+            if self._wall0 is not None:  # waiting for a person is not simulated time: do not catch up after it
+                self._wall0 += time.perf_counter() - waited0
+            for a in live:
+                if a.task in verdicts:
+                    continue
+                if self.opts.supervise:
+                    action = self.opts.default_action
+                    self._record(twin, t, 0, "timeout", "timeout", True,
+                                 f"no verdict within {wait:g} s: default {action}",
+                                 round=state.round, task=a.task, worker=a.worker, value=action)
+                    verdicts[a.task] = (action, a)
+                else:
+                    verdicts[a.task] = ("approve", a)
+        go, vetoed = [], []
+        for a in assignments:
+            action, b = verdicts.get(a.task, ("approve", a))
+            (vetoed if action == "veto" else go).append(b)
+        return go, vetoed
+
+    def finish(self, twin) -> dict[str, Any]:
+        """At the end of the run: refuse what is still queued; counts for summary.json; wall clock to metadata."""
+        with self._lock:
+            self.closed = True
+        while True:
+            try:
+                cmd = self.commands.get_nowait()
+            except queue.Empty:
+                break
+            cmd.reply.set_result({"ok": False, "detail": "the run has ended"})
+        if twin.recorder is not None:
+            twin.recorder.metadata("supervisor_wall_clock", {"actions": json.dumps(self.wall)})
+        return {"supervisor": {
+            "interventions": int(sum(self.counts.values())),
+            "by_action": dict(sorted(self.counts.items())),
+            "refused": int(sum(self.refused.values())),
+            "refused_by_action": dict(sorted(self.refused.items())),
+            "mode": "supervise" if self.opts.supervise else f"veto window {self.opts.veto_window_s:g} s",
+        }}
+
+    # -- commands (twin thread) --------------------------------------------------------------
+    def _drain(self, twin, t: float, block: float = 0.0) -> None:
+        while True:
+            try:
+                cmd = self.commands.get(timeout=block) if block > 0 else self.commands.get_nowait()
+            except queue.Empty:
+                return
+            block = 0.0
+            try:
+                result = self._handle(twin, t, cmd)
+            except Exception as exc:  # noqa: BLE001 - a bad request must not stop the run
+                result = {"ok": False, "detail": f"{type(exc).__name__}: {exc}"}
+            self.wall.append({"seq": self.seq, "wall_s": round(time.perf_counter() - (self._wall0 or 0.0), 6),
+                              "latency_s": round(time.perf_counter() - cmd.received, 6)})
+            cmd.reply.set_result(result)
+
+    def _handle(self, twin, t: float, cmd: Command) -> dict[str, Any]:
+        op, a = cmd.op, cmd.args
+        cid, name = cmd.client_id, cmd.client or str(a.get("client", ""))
+        if op not in OPS:
+            return self._refuse(twin, t, cid, name, op or "?", f"unknown command {op!r} (one of {', '.join(OPS)})")
+        if op == "param":
+            pname = str(a.get("name", ""))
+            value, why = check(pname, a.get("value"), self.parameters())
+            if value is None:
+                return self._refuse(twin, t, cid, name, "param", why, task=None, value=a.get("value"), pname=pname)
+            self._set_param(twin, pname, value)
+            return self._record(twin, t, cid, name, "param", True, pname, value=value)
+        if op == "pause":
+            if self.paused:
+                return self._refuse(twin, t, cid, name, "pause", "already paused")
+            for_s = a.get("for_s")
+            if for_s is not None and (isinstance(for_s, bool) or not isinstance(for_s, (int, float)) or for_s <= 0):
+                return self._refuse(twin, t, cid, name, "pause", f"for_s must be a positive number, got {for_s!r}")
+            self.paused, self.pause_by = True, (cid, name)
+            self.pause_until = None if for_s is None else round(t + float(for_s), 9)
+            return self._record(twin, t, cid, name, "pause", True,
+                                "" if for_s is None else f"for {float(for_s):g} s", value=for_s)
+        if op == "resume":
+            if not self.paused:
+                return self._refuse(twin, t, cid, name, "resume", "not paused")
+            return self._resume(twin, t, cid, name, "")
+        if op == "hazard":
+            tid = str(a.get("task", ""))
+            if tid not in twin.product.ids:
+                return self._refuse(twin, t, cid, name, "hazard", f"no task {tid!r}", task=tid)
+            if tid in twin.done:
+                return self._refuse(twin, t, cid, name, "hazard", f"task {tid} is already done", task=tid)
+            self.hazardous.setdefault(tid, (cid, name))
+            out = self._record(twin, t, cid, name, "hazard", True, "the operator may no longer do it", task=tid)
+            p = self.pending
+            if p is not None:
+                for x in p["assignments"]:
+                    if x.task == tid and x.worker == "human" and tid not in p["verdicts"]:
+                        self._record(twin, t, cid, name, "veto", True, "task marked hazardous by the supervisor",
+                                     round=p["round"], task=tid, worker="human")
+                        p["verdicts"][tid] = ("veto", x)
+            return out
+        # approve / veto / reassign: about the pending decision
+        p = self.pending
+        tid = a.get("task")
+        rnd = a.get("round")
+        if p is None:
+            return self._refuse(twin, t, cid, name, op, "no decision is pending", round=rnd, task=tid)
+        if rnd is not None and rnd != p["round"]:
+            return self._refuse(twin, t, cid, name, op, f"round {rnd} is not pending (round {p['round']} is)",
+                                round=rnd, task=tid)
+        open_ = [x for x in p["assignments"] if x.task not in p["verdicts"]]
+        targets = open_ if tid is None else [x for x in open_ if x.task == str(tid)]
+        if not targets:
+            return self._refuse(twin, t, cid, name, op, f"task {tid} is not in the pending decision or already decided",
+                                round=p["round"], task=tid)
+        if op == "reassign":
+            if tid is None:
+                return self._refuse(twin, t, cid, name, op, "reassign needs a task", round=p["round"])
+            x = targets[0]
+            worker = str(a.get("worker") or ("human" if x.worker == "robot" else "robot"))
+            why = self._reassign_problem(twin, p, x, worker)
+            if why:
+                return self._refuse(twin, t, cid, name, op, why, round=p["round"], task=x.task, worker=worker)
+            p["verdicts"][x.task] = ("reassign", Assignment(x.task, worker))  # type: ignore[arg-type]
+            return self._record(twin, t, cid, name, op, True, f"{x.worker} -> {worker}", round=p["round"],
+                                task=x.task, worker=worker)
+        out: dict[str, Any] = {}
+        for x in targets:
+            p["verdicts"][x.task] = (op, x)
+            out = self._record(twin, t, cid, name, op, True, "", round=p["round"], task=x.task, worker=x.worker)
+        return out
+
+    def _reassign_problem(self, twin, p: dict[str, Any], x: Assignment, worker: str) -> str:
+        """The cell's admission rules for the new pair (the same checks as the orchestrator's admission)."""
+        if worker not in ("human", "robot"):
+            return f"unknown worker {worker!r}"
+        if worker == x.worker:
+            return f"task {x.task} is already assigned to the {worker}"
+        task = twin.product.task(x.task)
+        if worker == "human" and x.task in self.hazardous:
+            return "the cell's rules forbid it: task marked hazardous by the supervisor"
+        if not may_do(worker, task, twin.product.cell):  # type: ignore[arg-type]
+            return f"the cell's rules forbid it: {REFUSAL_REASONS[worker]}"
+        if worker not in p["free"] or any(y.worker == worker and y.task != x.task for y in p["assignments"]
+                                          if p["verdicts"].get(y.task, ("approve",))[0] != "veto"):
+            return f"the {worker} is not free"
+        avail = {tk.id for tk in available(twin.product, frozenset(twin.done), tuple(twin.remaining))}
+        if x.task not in avail:
+            return "task not available"
+        return ""
+
+    def _resume(self, twin, t: float, cid: int, name: str, detail: str) -> dict[str, Any]:
+        self.paused, self.pause_until = False, None
+        return self._record(twin, t, cid, name, "resume", True, detail)
+
+    def _set_param(self, twin, pname: str, value: float) -> None:
+        field_ = PARAMS[pname].field
+        m = twin.monitor
+        if field_ in ("sr1", "sr2"):
+            setattr(m, field_, value)
+        else:
+            m.config = replace(m.config, **{field_: value})
+
+    def _prompt(self, twin, t: float, left_s: float) -> None:
+        """Live-only: the decision waiting for a verdict, with what a supervisor needs to judge it."""
+        if self.publish is None or self.pending is None:
+            return
+        p = self.pending
+        st = p["state"]
+        hand = list(st.workers["human"].position)
+        tool = list(st.workers["robot"].position)
+        self.publish("/supervisor/pending", {
+            "round": p["round"], "t_s": p["t"], "hand": hand, "tool": tool,
+            "separation_m": round(sum((a - b) ** 2 for a, b in zip(hand, tool, strict=True)) ** 0.5, 6),
+            "free": p["free"], "supervise": self.opts.supervise, "seconds_left": round(left_s, 3),
+            "assignments": [{"task": a.task, "worker": a.worker, "position": list(twin.product.task(a.task).position),
+                             "decided": a.task in p["verdicts"]} for a in p["assignments"]],
+            "parameters": self.parameters(), "paused": self.paused,
+        })
+
+    def _refuse(self, twin, t, cid, name, action, detail, *, round=None, task=None, worker=None, value=None,
+                pname=None) -> dict[str, Any]:
+        if pname:
+            detail = detail if detail.startswith(pname) else f"{pname}: {detail}"
+        return self._record(twin, t, cid, name, action, False, detail, round=round, task=task, worker=worker,
+                            value=value)
+
+    def _record(self, twin, t, cid, name, action, accepted, detail, *, round=None, task=None, worker=None,
+                value=None) -> dict[str, Any]:
+        self.seq += 1
+        (self.counts if accepted else self.refused)[action] += 1
+        rec = SupervisorAction(seq=self.seq, client_id=int(cid), client=str(name), action=action,
+                               accepted=bool(accepted), detail=str(detail), round=round,
+                               task=None if task is None else str(task), worker=worker, value=value)
+        twin._emit(t, rec)
+        return {"ok": bool(accepted), "detail": str(detail), "seq": self.seq, "t_s": t, "action": action}
+
+    def _tap(self, twin) -> None:
+        """Mirror every MCAP message to the live server (the same topics, schemas and bytes)."""
+        server = self.server
+        if server is None or twin.recorder is None:
+            return
+        from twin.recorder.mcap_sink import McapSink
+
+        for sink in twin.recorder.sinks:
+            if isinstance(sink, McapSink):
+                sink.tap = server.mirror
