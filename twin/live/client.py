@@ -17,6 +17,7 @@ from typing import Any
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+INBOX = 20000
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 
@@ -28,8 +29,9 @@ class FoxgloveClient:
     def __init__(self, url: str, *, timeout: float = 10.0, name: str = ""):
         self.url = url
         self.name = name
+        # Entered by hand: the connection lives as long as this client (closed by ``close``).
         self.ws = connect(url, subprotocols=SUBPROTOCOLS, max_size=None, open_timeout=timeout,
-                          close_timeout=2.0)
+                          close_timeout=2.0).__enter__()
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[int, dict[str, Any]] = {}
         self.services: dict[str, dict[str, Any]] = {}
@@ -43,7 +45,7 @@ class FoxgloveClient:
         self._next_client_channel = 1
         self._replies: dict[int, Any] = {}
         self._param_replies: dict[str, list[dict[str, Any]]] = {}
-        self.inbox: deque[tuple[str, int, bytes]] = deque()
+        self.inbox: deque[tuple[str, int, bytes]] = deque(maxlen=INBOX)
         self._wait(lambda: self.server_info is not None, timeout, "serverInfo")
 
     # -- receiving --------------------------------------------------------------------
@@ -125,12 +127,13 @@ class FoxgloveClient:
         self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
 
     def next_message(self, topics: set[str] | None = None, timeout: float = 10.0) -> tuple[str, int, bytes] | None:
-        """The next received message on one of ``topics`` (any subscribed topic when None)."""
+        """The next received message on one of ``topics`` (any subscribed topic when None); the others stay
+        in ``inbox`` (the newest ``INBOX`` of them)."""
         end = time.monotonic() + timeout
         while True:
-            while self.inbox:
-                m = self.inbox.popleft()
+            for k, m in enumerate(self.inbox):
                 if topics is None or m[0] in topics:
+                    del self.inbox[k]
                     return m
             if self.closed or time.monotonic() > end:
                 return None

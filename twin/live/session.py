@@ -320,8 +320,8 @@ class Supervision:
         if worker == x.worker:
             return f"task {x.task} is already assigned to the {worker}"
         task = twin.product.task(x.task)
-        if worker == "human" and x.task in self.hazardous:
-            return "the cell's rules forbid it: task marked hazardous by the supervisor"
+        if x.task in self.hazardous:  # marked by a supervisor: the same rule as a scenario's hazardous task
+            task = replace(task, hazardous=True)
         if not may_do(worker, task, twin.product.cell):  # type: ignore[arg-type]
             return f"the cell's rules forbid it: {REFUSAL_REASONS[worker]}"
         if worker not in p["free"] or any(y.worker == worker and y.task != x.task for y in p["assignments"]

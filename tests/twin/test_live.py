@@ -1,0 +1,310 @@
+"""Live supervision over the Foxglove WebSocket protocol: a real server, a real client, the run's MCAP after."""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from mcap.reader import make_reader
+
+from twin.live.client import FoxgloveClient, ProtocolError
+from twin.live.params import check
+from twin.live.policy import PolicyError, load_policy, plan_requests, policy_from_dict
+
+sys.path.insert(0, str(Path(__file__).parent))
+from mcap_log import events, messages, metadata  # noqa: E402
+
+TWIN = [sys.executable, "-m", "twin.cli"]
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _start_live(out: Path, *extra: str) -> tuple[subprocess.Popen, str]:
+    cmd = [*TWIN, "run", "-s", "toybox", "-p", "greedy-v1", "--out", str(out), "-q", "--live", "--port", "0",
+           "--rerun-port", "0", *extra]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    lines = []
+    for line in proc.stderr:
+        lines.append(line)
+        m = re.search(r"ws://127\.0\.0\.1:\d+", line)
+        if m:
+            return proc, m.group(0)
+    proc.wait(30)
+    raise AssertionError(f"no live address; stderr: {''.join(lines)}")
+
+
+def _next_pending(client: FoxgloveClient, seen: set[int], timeout: float = 60.0) -> dict | None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        m = client.next_message({"/supervisor/pending"}, timeout=1.0)
+        if m is None:
+            if client.closed:
+                return None
+            continue
+        p = json.loads(m[2])
+        if p["round"] not in seen and not all(a["decided"] for a in p["assignments"]):
+            seen.add(p["round"])
+            return p
+    return None
+
+
+def _mcap_schemas(path: Path) -> dict[str, tuple[str, str, str, bytes]]:
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    return {c.topic: (c.message_encoding, s.schemas[c.schema_id].name, s.schemas[c.schema_id].encoding,
+                      s.schemas[c.schema_id].data) for c in s.channels.values()}
+
+
+@pytest.fixture(scope="module")
+def supervised_run(tmp_path_factory):
+    """A person-like client supervising toybox: veto, pause/resume, SR1, refusals; then the run's folder."""
+    out = tmp_path_factory.mktemp("live") / "run"
+    proc, url = _start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120", "--max-sim-time", "40")
+    seen: set[int] = set()
+    got: dict = {"replies": {}}
+    try:
+        c = FoxgloveClient(url, name="test-supervisor")
+        got["server_info"] = c.server_info
+        c.subscribe("/tf", "/planner/decision", "/supervisor/pending")
+        got["channels"] = {ch["topic"]: ch for ch in c.channels.values()}
+        r = got["replies"]
+        # round 1: parameters first (one out of range), then approve
+        p = _next_pending(c, seen)
+        got["p1"] = p
+        r["bad_param"] = c.set_parameters({"SR1": 5.0})
+        r["bad_param_service"] = c.call("/supervisor/param", {"name": "T_r", "value": -1})
+        r["sr1"] = c.set_parameters({"SR1": 0.2})
+        r["approve1"] = c.call("/supervisor/approve", {"round": p["round"]})
+        # round 2: veto
+        p = _next_pending(c, seen)
+        got["p2"] = p
+        r["veto"] = c.call("/supervisor/veto", {"round": p["round"], "task": p["assignments"][0]["task"]})
+        # the re-plan: a new round at once; the vetoed task goes to the other worker in a later round
+        vetoed = p["assignments"][0]
+        while True:
+            p = _next_pending(c, seen)
+            assert p is not None, "the run ended before the vetoed task came back"
+            a = p["assignments"][0]
+            if a["task"] == vetoed["task"]:
+                break
+            r.setdefault("approve_more", []).append(c.call("/supervisor/approve", {"round": p["round"]}))
+        got["p_again"] = p
+        # a reassign the rules forbid: the task is now marked hazardous, so the operator may not take it
+        r["hazard"] = c.call("/supervisor/hazard", {"task": a["task"]})
+        r["bad_reassign"] = c.call("/supervisor/reassign", {"round": p["round"], "task": a["task"], "worker": "human"})
+        r["approve_again"] = c.call("/supervisor/approve", {"round": p["round"]})
+        # pause, 1.5 s of wall clock (a paused unpaced run keeps the wall clock), resume
+        r["pause"] = c.call("/supervisor/pause", {})
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            c.pump(0.05)
+        r["resume"] = c.call("/supervisor/resume", {})
+        got["tf"] = [m for m in c.inbox if m[0] == "/tf"][:3]
+        got["decisions"] = [m for m in c.inbox if m[0] == "/planner/decision"]
+        # approve the rest until the run ends
+        while (p := _next_pending(c, seen, timeout=120)) is not None:
+            c.call("/supervisor/approve", {"round": p["round"]})
+        got["services"] = set(c.services)
+        c.close()
+        proc.wait(120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    got["rc"] = proc.returncode
+    got["stderr"] = proc.stderr.read()
+    got["out"] = out
+    return got
+
+
+def test_live_client_receives_the_mcap_topics(supervised_run) -> None:
+    g = supervised_run
+    assert g["rc"] in (0, 3), g["stderr"]
+    assert {"clientPublish", "parameters", "services", "time"} <= set(g["server_info"]["capabilities"])
+    assert {f"/supervisor/{op}" for op in ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")} \
+        <= g["services"]
+    # the same topics, encodings and schemas as the MCAP
+    mcap = _mcap_schemas(g["out"] / "run.mcap")
+    for topic, (enc, name, schema_enc, data) in mcap.items():
+        ch = g["channels"][topic]
+        assert (ch["encoding"], ch["schemaName"], ch.get("schemaEncoding")) == (enc, name, schema_enc), topic
+    assert {"/tf", "/scene", "/planner/decision", "/supervisor", "/kpi"} <= set(mcap)
+    # /tf decodes as foxglove.FrameTransforms with the robot's links and the hand
+    assert g["tf"], "no /tf message received"
+    tf = FrameTransforms.FromString(g["tf"][0][2])
+    assert {"hand", "tcp"} <= {t.child_frame_id for t in tf.transforms}
+    assert g["decisions"] and all("decision" in json.loads(d) for _, _, d in g["decisions"])
+
+
+def test_refusals_come_back_to_the_client(supervised_run) -> None:
+    r = supervised_run["replies"]
+    assert r["bad_param"]["SR1"] == pytest.approx(0.15)  # unchanged: 5 m is out of range
+    assert r["bad_param_service"]["ok"] is False and "out of range" in r["bad_param_service"]["detail"]
+    assert r["sr1"]["SR1"] == pytest.approx(0.2)
+    assert r["veto"]["ok"] and r["hazard"]["ok"] and r["approve_again"]["ok"]
+    assert r["bad_reassign"]["ok"] is False
+    assert "rules forbid" in r["bad_reassign"]["detail"] and "hazardous" in r["bad_reassign"]["detail"]
+    assert r["pause"]["ok"] and r["resume"]["ok"]
+
+
+def test_the_mcap_shows_every_intervention(supervised_run) -> None:
+    g = supervised_run
+    path = g["out"] / "run.mcap"
+    sup = [json.loads(d) for _, _, d in messages(path, ["/supervisor"])]
+    assert all(s["client_id"] >= 1 for s in sup)
+    by = {(s["action"], s["accepted"]): s for s in sup}
+    veto = by[("veto", True)]
+    vetoed = g["p2"]["assignments"][0]
+    assert (veto["task"], veto["worker"], veto["client"]) == (vetoed["task"], vetoed["worker"], "test-supervisor")
+    ev = events(path)
+    # the re-plan: a new round at the next macro step, and the vetoed task started later by the other worker
+    assert any(e["kind"] == "round_started" and veto["t_s"] < e["t_s"] <= veto["t_s"] + 0.0101
+               and e["round"] == veto["round"] + 1 for e in ev)
+    starts = [e for e in ev if e["kind"] == "task_started" and e["task"] == vetoed["task"]]
+    assert starts and all(e["worker"] != vetoed["worker"] for e in starts), starts
+    # refused: out-of-range parameters and the forbidden reassign
+    refused = [s for s in sup if not s["accepted"]]
+    assert any(s["action"] == "param" and s["value"] == 5.0 for s in refused)
+    assert any(s["action"] == "param" and "T_r" in s["detail"] for s in refused)
+    assert any(s["action"] == "reassign" and "forbid" in s["detail"] for s in refused)
+    # the pause: simulated time passes, nothing is dispatched and the robot holds (once its jerk-limited
+    # override has ramped down, about 0.6 s, twin.cell.motion.OverrideLimits)
+    t0, t1 = by[("pause", True)]["t_s"], by[("resume", True)]["t_s"]
+    assert t1 > t0 + 1.0
+    assert not [e for e in ev if e["kind"] in ("round_started", "task_started") and t0 < e["t_s"] < t1]
+    tcp = [(t / 1e9, next(x.translation for x in FrameTransforms.FromString(d).transforms if x.child_frame_id == "tcp"))
+           for _, t, d in messages(path, ["/tf"])]
+    held = [(p.x, p.y, p.z) for t, p in tcp if t0 + 0.8 < t < t1]
+    assert held and max(abs(a - b) for p in held for a, b in zip(p, held[0], strict=True)) < 1e-4
+    # the new SR1 in force: the monitor's stop distance is at least SR1 + Z once it is set
+    t_sr1 = next(s["t_s"] for s in sup if s["action"] == "param" and s["accepted"] and s["detail"] == "SR1")
+    kpi = [json.loads(d) for _, _, d in messages(path, ["/kpi"])]
+    before = [k["stop_distance_m"] for k in kpi if "stop_distance_m" in k and k["t_s"] <= t_sr1]
+    after = [k["stop_distance_m"] for k in kpi if "stop_distance_m" in k and k["t_s"] > t_sr1 + 0.02]
+    assert after and min(after) >= 0.2 + 0.02 - 1e-9
+    assert not before or min(before) < 0.2 + 0.02
+    # counted in summary.json; wall clock only in metadata
+    summary = json.loads((g["out"] / "summary.json").read_text())
+    s = summary["supervisor"]
+    assert s["interventions"] == sum(1 for x in sup if x["accepted"])
+    assert s["refused"] == len(refused) and s["by_action"]["veto"] == 1 and s["by_action"]["pause"] == 1
+    wall = json.loads(metadata(path)["supervisor_wall_clock"]["actions"])
+    assert len(wall) >= len(sup) - 1 and all("wall_s" in w for w in wall)
+    assert not any("wall" in k for x in sup for k in x)
+
+
+def test_review_shows_the_interventions(supervised_run, tmp_path) -> None:
+    out = supervised_run["out"]
+    res = subprocess.run([*TWIN, "review", str(out), "--out", str(tmp_path / "review")], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    text = res.stdout
+    assert "supervisor" in text.lower() and "veto" in text and "refused" in text
+    html = next((tmp_path / "review").glob("*.html")).read_text()
+    assert "Supervisor interventions" in html
+
+
+def test_loopback_by_default() -> None:
+    from twin.live import LiveOptions, Supervision
+    from twin.live.server import LiveServer
+
+    opts = LiveOptions(port=0)
+    assert opts.bind == "127.0.0.1"
+    server = LiveServer(Supervision(opts), host=opts.bind, port=0, name="loopback-test")
+    try:
+        FoxgloveClient(f"ws://127.0.0.1:{server.port}").close()
+        probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            probe.connect(("192.0.2.1", 9))  # no packet is sent: only picks the outward interface
+            outward = probe.getsockname()[0]
+        except OSError:
+            outward = None
+        finally:
+            probe.close()
+        if outward and not outward.startswith("127."):
+            with pytest.raises(OSError):
+                socket.create_connection((outward, server.port), timeout=2).close()
+    finally:
+        server.stop()
+    res = subprocess.run([*TWIN, "run", "--help"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert "127.0.0.1" in res.stdout
+
+
+def _supervised_mcap(out: Path, policy: Path) -> list[tuple[str, int, bytes]]:
+    proc, url = _start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120", "--max-sim-time", "25",
+                            "--seed", "3")
+    try:
+        sup = subprocess.run([*TWIN, "supervise", "--url", url, "--policy", str(policy)], cwd=ROOT,
+                             capture_output=True, text=True, timeout=300)
+        proc.wait(120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert sup.returncode == 0, sup.stderr
+    assert "veto task=2" in sup.stdout and "pause for_s=2.0" in sup.stdout and "refused" in sup.stdout
+    return messages(out / "run.mcap")
+
+
+def test_scripted_supervisor_is_deterministic(tmp_path) -> None:
+    policy = ROOT / "sweeps" / "policies" / "demo.toml"
+    a = _supervised_mcap(tmp_path / "a", policy)
+    b = _supervised_mcap(tmp_path / "b", policy)
+    sup = [json.loads(d) for t, _, d in a if t == "/supervisor"]
+    assert {s["action"] for s in sup} >= {"veto", "pause", "resume", "param", "approve"}
+    assert a == b  # every payload on every topic, byte for byte
+
+
+def test_policy_rules() -> None:
+    pol = policy_from_dict({"default": "approve", "rule": [
+        {"when": "robot_near_hand", "distance_m": 0.3, "then": "veto"},
+        {"when": "separation_below", "value_m": 0.25, "then": "pause", "for_s": 1.0, "once": True}]}, "p.toml")
+    pending = {"round": 4, "hand": [0.5, 0.0, 0.1], "tool": [0.4, 0.0, 0.1], "separation_m": 0.1,
+               "assignments": [{"task": "a", "worker": "robot", "position": [0.5, 0.1, 0.1], "decided": False},
+                               {"task": "b", "worker": "human", "position": [0.9, 0.0, 0.1], "decided": False}]}
+    fired: set[int] = set()
+    reqs = [(s, r) for s, r, _ in plan_requests(pol, pending, fired)]
+    assert reqs == [("/supervisor/veto", {"round": 4, "task": "a"}), ("/supervisor/pause", {"for_s": 1.0}),
+                    ("/supervisor/approve", {"round": 4, "task": "b"})]
+    assert [s for s, _, _ in plan_requests(pol, pending, fired)].count("/supervisor/pause") == 0  # once
+    far = {**pending, "hand": [2.0, 2.0, 0.0], "separation_m": 1.0}
+    assert [s for s, _, _ in plan_requests(pol, far, set())] == ["/supervisor/approve"] * 2
+    for bad in ({"rule": [{"when": "sometimes", "then": "veto"}]}, {"default": "maybe"},
+                {"rule": [{"when": "round", "then": "veto"}]},
+                {"rule": [{"when": "always", "then": "param", "name": "X", "value": 1}]}):
+        with pytest.raises(PolicyError):
+            policy_from_dict(bad, "bad.toml")
+    for f in (ROOT / "sweeps" / "policies").glob("*.toml"):
+        load_policy(f)
+
+
+def test_parameter_ranges() -> None:
+    cur = {"T_r": 0.1, "T_s": 0.15, "C": 0.05, "Z": 0.02, "SR1": 0.15, "SR2": 0.25}
+    assert check("SR1", 0.2, cur) == (0.2, "")
+    assert check("SR1", 0.3, cur)[0] is None  # above SR2 (001 Eq. 1)
+    assert check("SR2", 0.1, cur)[0] is None
+    assert check("T_s", 0.0, cur)[0] is None and check("T_s", 2.5, cur)[0] is None
+    assert check("C", True, cur)[0] is None and check("Q", 1.0, cur)[0] is None
+
+
+def test_bad_live_options_exit_2(tmp_path) -> None:
+    for args, needle in ((["--live", "--speed", "-1"], "--speed"), (["--supervise"], "--live"),
+                         (["--live", "--supervise-default", "maybe"], "--supervise-default")):
+        res = subprocess.run([*TWIN, "run", "-s", "toybox", "--out", str(tmp_path / "x"), *args], cwd=ROOT,
+                             capture_output=True, text=True, timeout=60)
+        assert res.returncode == 2 and needle in res.stderr and "Traceback" not in res.stderr, res.stderr
+    res = subprocess.run([*TWIN, "supervise", "--url", "ws://127.0.0.1:9", "--policy",
+                          str(ROOT / "sweeps" / "policies" / "approve-all.toml"), "--connect-timeout", "0.5"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "cannot connect" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_client_reports_a_missing_server() -> None:
+    with pytest.raises((OSError, ProtocolError)):
+        FoxgloveClient("ws://127.0.0.1:9", timeout=0.5)
