@@ -69,6 +69,15 @@ def register(app: typer.Typer) -> None:
         for k, v in terminal_summary(r):
             table.add_row(k, v)
         console.print(table)
+        if r.supervisor:
+            from twin.review.report import intervention_cells
+
+            sup = Table(title="supervisor interventions (simulated time)")
+            for col in ("#", "t [s]", "client", "action", "round", "task", "worker", "value", "outcome"):
+                sup.add_column(col, justify="right" if col in ("#", "t [s]", "round") else "left")
+            for x in r.supervisor:
+                sup.add_row(*intervention_cells(x), style=None if x["accepted"] else "yellow")
+            console.print(sup)
         if r.kpis.mismatches:
             console.print(f"[yellow]recomputed KPIs differ from the final record: {', '.join(r.kpis.mismatches)}"
                           "[/yellow]")

@@ -251,7 +251,8 @@ class Supervision:
             if value is None:
                 return self._refuse(twin, t, cid, name, "param", why, task=None, value=a.get("value"), pname=pname)
             self._set_param(twin, pname, value)
-            return self._record(twin, t, cid, name, "param", True, pname, value=value)
+            return self._record(twin, t, cid, name, "param", True, f"{pname} = {value:g} {PARAMS[pname].unit}",
+                                value=value)
         if op == "pause":
             if self.paused:
                 return self._refuse(twin, t, cid, name, "pause", "already paused")

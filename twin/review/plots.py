@@ -24,6 +24,10 @@ from twin.review.log import RunLog, SceneSample, TfSample  # noqa: E402
 WORKER_COLOURS = {"human": "#e08a2c", "robot": "#3a6fb0"}
 FAIL_COLOUR = "#c62828"
 STOP_COLOUR = "#9e9e9e"
+PAUSE_COLOUR = "#29b6f6"
+# Supervisor interventions on the Gantt chart (twin.live): action -> (marker, colour); refused ones hollow.
+SUPERVISOR_MARKS = {"veto": ("X", "#b71c1c"), "reassign": ("D", "#6a1b9a"), "hazard": ("^", "#000000"),
+                    "param": ("*", "#ef6c00"), "timeout": ("s", "#795548")}
 STATE_COLOURS = {"pending": "#333333", "active": "#1e64ff", "done": "#bdbdbd", "failed": FAIL_COLOUR}
 DPI = 110
 
@@ -36,7 +40,8 @@ def _save(fig, path: Path) -> Path:
 
 
 def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
-          stops: Sequence[tuple[float, float]], end_s: float, path: Path, title: str = "") -> Path:
+          stops: Sequence[tuple[float, float]], end_s: float, path: Path, title: str = "",
+          interventions: Sequence[dict[str, Any]] = (), pauses: Sequence[tuple[float, float]] = ()) -> Path:
     """Human and robot tasks over simulated time (001 Fig. 15 style).
 
     Args:
@@ -45,6 +50,9 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
             failure) a red dashed line.
         stops: protective stops as ``(start_s, end_s)``.
         end_s: the end of the time axis.
+        interventions: the supervisor's actions (``/supervisor``): vetoes, reassigns, hazard marks and
+            parameter changes are marked at their time (refused ones hollow); approvals are not drawn.
+        pauses: supervisor pauses as ``(start_s, end_s)``, shaded.
     """
     fig, ax = plt.subplots(figsize=(11, 2.9))
     rows = {"robot": 0, "human": 1}
@@ -60,6 +68,17 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
         box = {"facecolor": "white", "alpha": 0.85, "lw": 0, "pad": 1.0} if failed or b["outcome"] == "running" else None
         ax.text(b["start_s"] + width / 2, y, str(b["task"]), ha="center", va="center", fontsize=8,
                 color="black" if box else "white", bbox=box, zorder=3)
+    for s0, s1 in pauses:
+        ax.axvspan(s0, s1, color=PAUSE_COLOUR, alpha=0.25, lw=0, zorder=0)
+    for iv in interventions:
+        style = SUPERVISOR_MARKS.get(iv["action"])
+        if style is None:
+            continue
+        marker, colour = style
+        y = rows.get(iv.get("worker") or "", 1.55 if iv["action"] != "param" else -0.45)
+        y = y + 0.38 if iv.get("worker") else y
+        ax.plot([iv["t_s"]], [y], marker=marker, ms=8, ls="", zorder=4, markeredgecolor=colour,
+                markerfacecolor=colour if iv["accepted"] else "none", markeredgewidth=1.5)
     for r in rounds:
         if r.get("replan"):
             ax.axvline(r["t_s"], color=FAIL_COLOUR, ls="--", lw=1.0, zorder=1)
@@ -76,7 +95,13 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
                Patch(color=STOP_COLOUR, alpha=0.35, label="protective stop"),
                plt.Line2D([], [], color=FAIL_COLOUR, ls="--", label="re-plan"),
                plt.Line2D([], [], color="#555555", marker="v", ls="", label="planning round")]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=7, fontsize=8, frameon=False)
+    if interventions or pauses:
+        handles += [plt.Line2D([], [], marker=m, color=c, ls="", label=f"supervisor {a}")
+                    for a, (m, c) in SUPERVISOR_MARKS.items() if any(i["action"] == a for i in interventions)]
+        if pauses:
+            handles.append(Patch(color=PAUSE_COLOUR, alpha=0.25, label="supervisor pause"))
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=min(7, len(handles)),
+              fontsize=8, frameon=False)
     if title:
         ax.set_title(title, fontsize=10)
     return _save(fig, path)

@@ -41,6 +41,7 @@ class Review:
     pngs: dict[str, Path]
     gantt: list[dict[str, Any]] = field(default_factory=list)
     notes: list[dict[str, Any]] = field(default_factory=list)
+    supervisor: list[dict[str, Any]] = field(default_factory=list)
 
 
 # -- data for the sections ----------------------------------------------------------------
@@ -64,6 +65,35 @@ def gantt_bars(log: RunLog, end_s: float) -> list[dict[str, Any]]:
     for b in open_.values():
         bars.append({**b, "end_s": end_s, "outcome": "running"})
     return sorted(bars, key=lambda b: (b["start_s"], b["worker"]))
+
+
+def interventions(log: RunLog) -> list[dict[str, Any]]:
+    """The supervisor's actions (``/supervisor``, ``twin.live``), accepted and refused, in order."""
+    return log.of_kind("supervisor")
+
+
+def pause_spans(rows: list[dict[str, Any]], end_s: float) -> list[tuple[float, float]]:
+    spans, t0 = [], None
+    for r in rows:
+        if r["accepted"] and r["action"] == "pause" and t0 is None:
+            t0 = r["t_s"]
+        elif r["accepted"] and r["action"] == "resume" and t0 is not None:
+            spans.append((t0, r["t_s"]))
+            t0 = None
+    if t0 is not None:
+        spans.append((t0, end_s))
+    return spans
+
+
+def intervention_cells(r: dict[str, Any]) -> list[str]:
+    """One intervention as text cells: seq, t, client, action, round, task, worker, value, outcome."""
+    who = r.get("client") or f"client {r.get('client_id')}"
+    outcome = "accepted" if r["accepted"] else "refused"
+    if r.get("detail"):
+        outcome += f": {r['detail']}"
+    val = r.get("value")
+    return [str(r["seq"]), f"{r['t_s']:.2f}", who, r["action"], "-" if r.get("round") is None else str(r["round"]),
+            r.get("task") or "-", r.get("worker") or "-", "-" if val is None else str(val), outcome]
 
 
 def round_rows(log: RunLog) -> list[dict[str, Any]]:
@@ -243,8 +273,10 @@ def build(target: str | Path | RunLog, out_dir: Path | None = None) -> Review:
     rows = round_rows(log)
     stops = [(s0, s1 if s1 is not None else end_s) for s0, s1 in stop_intervals(log)]
     title = f"{v['scenario']} / {v['planner']} / seed {v['seed']}"
+    sup = interventions(log)
     pngs = {
-        "gantt": plots.gantt(bars, rows, stops, end_s, out / "gantt.png", title),
+        "gantt": plots.gantt(bars, rows, stops, end_s, out / "gantt.png", title, interventions=sup,
+                             pauses=pause_spans(sup, end_s)),
         "distances": plots.distances(log, stops, out / "distances.png"),
         "topview": plots.top_view(log, pick_snapshots(rows), [t.get("id", "?") for t in log.scenario_raw.get("task", [])],
                                   out / "topview.png"),
@@ -252,15 +284,15 @@ def build(target: str | Path | RunLog, out_dir: Path | None = None) -> Review:
     can_counts, faults = can_summary(log)
     pngs["can"] = plots.can_traffic(can_counts, out / "can.png")
     notes = notes_mod.read_notes(log.run_dir)
-    page = render(log, k, bars, rows, stops, can_counts, faults, notes, pngs)
+    page = render(log, k, bars, rows, stops, can_counts, faults, notes, pngs, sup)
     path = out / "report.html"
     path.write_text(page, encoding="utf-8")
-    return Review(log, k, path, pngs, bars, notes)
+    return Review(log, k, path, pngs, bars, notes, sup)
 
 
 def render(log: RunLog, k: Kpis, bars: list[dict[str, Any]], rows: list[dict[str, Any]],
            stops: list[tuple[float, float]], can_counts: dict[str, int], faults: list[dict[str, Any]],
-           notes: list[dict[str, Any]], pngs: dict[str, Path]) -> str:
+           notes: list[dict[str, Any]], pngs: dict[str, Path], sup: list[dict[str, Any]] | None = None) -> str:
     v = k.values
     names = {t.get("id"): t.get("name", "") for t in log.scenario_raw.get("task", [])}
     verdict = notes_mod.verdict(notes)
@@ -320,6 +352,16 @@ def render(log: RunLog, k: Kpis, bars: list[dict[str, Any]], rows: list[dict[str
     note_rows = [[_td(_e(n.get("at", ""))), _td(_e(n.get("by", ""))), _td(_e(n.get("verdict") or "-")),
                   _td(_e(n.get("note", "")))] for n in notes]
 
+    sup = sup or []
+    sup_html = ""
+    if sup:
+        n_ok = sum(1 for r in sup if r["accepted"])
+        sup_html = ("<h2>Supervisor interventions</h2>\n"
+                    f'<p class="sub">{n_ok} accepted, {len(sup) - n_ok} refused, over the Foxglove WebSocket protocol '
+                    "(<code>twin run --live</code>); simulated time; marked on the Gantt chart.</p>\n" +
+                    _table(["#", "t [s]", "client", "action", "round", "task", "worker", "value", "outcome"],
+                           [[_td(_e(c)) for c in intervention_cells(r)] for r in sup],
+                           ["" if r["accepted"] else "warn" for r in sup], tid="interventions"))
     cfg = dict(log.config)
     cell = log.cell
     return Template(TEMPLATE.read_text(encoding="utf-8")).substitute(
@@ -336,6 +378,7 @@ def render(log: RunLog, k: Kpis, bars: list[dict[str, Any]], rows: list[dict[str
         gantt_png=_png_src(pngs["gantt"]),
         assignment_table=_table(["task", "name", "worker", "start [s]", "end [s]", "duration [s]", "outcome", "detail"],
                                 asg_rows, asg_cls, tid="gantt-data"),
+        supervisor_section=sup_html,
         distance_png=_png_src(pngs["distances"]),
         stop_table="<b>protective stops</b>" + _table(["#", "start [s]", "end [s]", "duration [s]"], stop_rows),
         round_table=_table(["round", "t [s]", "state", "decision", "preview", "cost", "predicted stand-by",
@@ -369,6 +412,9 @@ def terminal_summary(r: Review) -> list[tuple[str, str]]:
         ("CAN frames", str(v["can_frames"])),
         ("end", str(v["end_reason"])),
     ]
+    if r.supervisor:
+        ok = sum(1 for x in r.supervisor if x["accepted"])
+        rows.append(("supervisor interventions", f"{ok} accepted / {len(r.supervisor) - ok} refused"))
     verdict = notes_mod.verdict(r.notes)
     if verdict:
         rows.append(("review", f"{PAST[verdict]} ({len(r.notes)} notes)"))
