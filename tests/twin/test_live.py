@@ -308,3 +308,43 @@ def test_bad_live_options_exit_2(tmp_path) -> None:
 def test_client_reports_a_missing_server() -> None:
     with pytest.raises((OSError, ProtocolError)):
         FoxgloveClient("ws://127.0.0.1:9", timeout=0.5)
+
+
+def test_a_sweep_runs_a_policy_per_episode(tmp_path) -> None:
+    sweep = tmp_path / "sup.toml"
+    sweep.write_text(f'''name = "sup"
+engine = "twin"
+planners = ["greedy-v1"]
+scenarios = ["toybox"]
+seeds = [0]
+mcap = true
+max_sim_time = 12.0
+[grid]
+supervisor = ["none", "{ROOT / "sweeps" / "policies" / "demo.toml"}"]
+''')
+    res = subprocess.run([*TWIN, "experiment", str(sweep), "--logs", str(tmp_path / "logs"), "--workers", "1"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert res.returncode in (0, 3), res.stderr
+    folder = tmp_path / "logs" / "sup"
+    plain = json.loads((folder / "toybox_greedy-v1_s0_supervisor=none" / "summary.json").read_text())
+    sup = json.loads((folder / "toybox_greedy-v1_s0_supervisor=demo" / "summary.json").read_text())
+    assert "supervisor" not in plain
+    assert sup["supervisor"]["by_action"]["veto"] == 1 and sup["supervisor"]["refused"] == 1
+    actions = [json.loads(d)["action"] for _, _, d in
+               messages(folder / "toybox_greedy-v1_s0_supervisor=demo" / "run.mcap", ["/supervisor"])]
+    assert "veto" in actions and "pause" in actions
+    assert "supervisor_interventions" in (folder / "results.csv").read_text().splitlines()[0]
+
+
+def test_a_sweep_checks_its_policies(tmp_path) -> None:
+    from twin.experiment.sweep import SweepError, load_sweep
+
+    bad = tmp_path / "p.toml"
+    bad.write_text('default = "maybe"\n')
+    sweep = tmp_path / "s.toml"
+    sweep.write_text('name = "s"\nplanners = ["greedy-v1"]\nscenarios = ["toybox"]\nseeds = [0]\n'
+                     '[grid]\nsupervisor = ["none", "p.toml", "missing.toml"]\n')
+    with pytest.raises(SweepError) as err:
+        load_sweep(sweep)
+    text = "\n".join(err.value.problems)
+    assert "default" in text and "missing.toml: no such policy file" in text

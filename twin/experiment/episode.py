@@ -103,9 +103,40 @@ def _run_twin(ep: Episode) -> dict[str, Any]:
     out = Path(ep.out_dir)
     (out / SUMMARY).unlink(missing_ok=True)  # a stale summary must never mark a half-run episode finished
     twin = Twin(sc, cfg, out_dir=out, run_id=ep.id)
-    summary = twin.run()
+    policy = ep.params.get("supervisor", "none")
+    summary = twin.run() if policy == "none" else _run_supervised(twin, policy)
     # The twin wrote its own summary.json; the sweep's, with the episode block, replaces it below.
     return dict(summary)
+
+
+def _run_supervised(twin, policy_path: str) -> dict[str, Any]:
+    """The episode under a scripted supervisor: the twin serves itself on a free loopback port, unpaced, every
+    round waiting for the policy, which plays over the Foxglove WebSocket protocol from a thread of this process."""
+    import threading
+
+    from twin.live import LiveOptions, start
+    from twin.live.policy import load_policy, supervise
+
+    policy = load_policy(policy_path)
+    server = start(twin, LiveOptions(port=0, speed=0.0, supervise=True, timeout_s=60.0, rerun_port=0))
+    errors: list[BaseException] = []
+
+    def play() -> None:
+        try:
+            supervise(f"ws://127.0.0.1:{server.port}", policy, say=lambda _s: None)
+        except BaseException as exc:  # noqa: BLE001 - reported with the episode
+            errors.append(exc)
+
+    client = threading.Thread(target=play, name="supervisor", daemon=True)
+    client.start()
+    try:
+        summary = twin.run()
+    finally:
+        server.stop()
+        client.join(30)
+    if errors:
+        summary = {**summary, "end_reason": f"error: supervisor: {errors[0]}"}
+    return summary
 
 
 def _run_evaluator(ep: Episode) -> dict[str, Any]:

@@ -16,6 +16,7 @@ A sweep file names the experiment and the axes of its grid::
     horizon = [2, 3]                 # receding horizon N (rhc-v1, 000 Sec. IV)
     predictor = ["none", "rule-v1"]  # human predictor (000 Sec. III)
     mode = ["parallel", "sequential"]
+    supervisor = ["none", "policies/cautious.toml"]   # twin: a scripted supervisor per episode (twin.live.policy)
 
 The grid is the Cartesian product planners x scenarios x seeds x every
 ``[grid]`` axis, in that nesting order (the order of the results table).
@@ -37,7 +38,7 @@ from twin.scenario import ScenarioError, read_toml
 
 ENGINES = ("twin", "evaluator")
 MODES = ("parallel", "sequential")
-GRID_KEYS = ("horizon", "predictor", "mode")
+GRID_KEYS = ("horizon", "predictor", "mode", "supervisor")
 TOP_KEYS = ("name", "description", "engine", "planners", "scenarios", "seeds", "mcap", "rerun", "max_sim_time",
             "failures", "grid")
 # Planners that need a per-run input a grid cannot give (a plan file).
@@ -122,7 +123,8 @@ class Sweep:
 
 def episode_id(scenario: str, planner: str, seed: int, params: dict[str, Any]) -> str:
     """``<scenario>_<planner>_s<seed>[_<key>=<value>...]``: ids use hyphens, so underscores separate fields."""
-    parts = [scenario, planner, f"s{seed}"] + [f"{k}={v}" for k, v in params.items()]
+    parts = [scenario, planner, f"s{seed}"] + [f"{k}={Path(v).stem if k == 'supervisor' else v}"
+                                               for k, v in params.items()]
     return "_".join(str(p).replace("/", "-").replace(" ", "-") for p in parts)
 
 
@@ -266,6 +268,14 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "") -> S
             bad(fld, f"expected a non-empty list, got {values!r}")
             continue
         ok = True
+        if key == "supervisor":
+            if engine != "twin":
+                bad(fld, "a supervisor needs the co-simulated twin (engine = \"twin\")")
+                continue
+            values = [_resolve_policy(v, path, lambda j, m, fld=fld: bad(f"{fld}[{j}]", m), j)
+                      for j, v in enumerate(values)]
+            if any(v is None for v in values):
+                continue
         for j, v in enumerate(values):
             msg = _check_grid_value(key, v)
             if msg is None and values.index(v) != j:
@@ -296,6 +306,29 @@ def _check_grid_value(key: str, v: Any) -> str | None:
         if v not in MODES:
             return f"expected one of {', '.join(MODES)}, got {v!r}"
     return None
+
+
+def _resolve_policy(ref: Any, sweep_path: Path, bad, j: int) -> str | None:
+    """``"none"``, or a supervision policy file relative to the sweep file, made absolute and checked."""
+    from twin.live.policy import PolicyError, load_policy
+
+    if ref == "none":
+        return "none"
+    if not isinstance(ref, str):
+        bad(j, f"expected \"none\" or a policy file, got {ref!r}")
+        return None
+    candidate = Path(ref)
+    if not candidate.is_absolute():
+        candidate = sweep_path.resolve().parent / candidate
+    if not candidate.is_file():
+        bad(j, f"{ref}: no such policy file")
+        return None
+    try:
+        load_policy(candidate)
+    except PolicyError as exc:
+        bad(j, exc.problems[0])
+        return None
+    return str(candidate.resolve())
 
 
 def _resolve_scenario(ref: str, sweep_path: Path) -> str | None:

@@ -33,6 +33,7 @@ from foxglove.websocket import (
     ClientChannel,
     MessageSchema,
     Parameter,
+    ServerListener,
     Service,
     ServiceRequest,
     ServiceSchema,
@@ -74,7 +75,7 @@ def _json_schema(name: str, obj: dict[str, Any]) -> MessageSchema:
     return MessageSchema(encoding="json", schema=Schema(name=name, encoding="jsonschema", data=json.dumps(obj).encode()))
 
 
-class LiveServer:
+class LiveServer(ServerListener):
     def __init__(self, session: Supervision, *, host: str, port: int, name: str):
         self.session = session
         self.ctx = Context()

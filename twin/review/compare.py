@@ -90,6 +90,10 @@ def flatten(s: dict[str, Any]) -> dict[str, float | None]:
         "planner_latency_ms": _mean(s.get("planner_latency_ms") or []),
         "rtf": s.get("rtf"),
     }
+    sup = s.get("supervisor")
+    if isinstance(sup, dict):  # a supervised run (twin.live): interventions compare like the other KPIs
+        out["supervisor_interventions"] = sup.get("interventions")
+        out["supervisor_refused"] = sup.get("refused")
     return {k: (None if v is None else float(v)) for k, v in out.items()}
 
 
