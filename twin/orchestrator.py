@@ -580,7 +580,8 @@ class Twin:
             from twin.recorder.rerun_sink import RerunSink
 
             sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
-                                   serve=getattr(self.supervisor, "rerun_serve", None)))
+                                   serve=getattr(self.supervisor, "rerun_serve", None),
+                                   scenery=self.cell.static_boxes(), robot_base=self.product.cell.robot_base))
         self.recorder = Recorder(sinks)
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())

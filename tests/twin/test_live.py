@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import re
 import socket
@@ -134,6 +135,8 @@ def test_live_client_receives_the_mcap_topics(supervised_run) -> None:
     for topic, (enc, name, schema_enc, data) in mcap.items():
         ch = g["channels"][topic]
         assert (ch["encoding"], ch["schemaName"], ch.get("schemaEncoding")) == (enc, name, schema_enc), topic
+        served = base64.b64decode(ch["schema"]) if schema_enc == "protobuf" else ch["schema"].encode()
+        assert served == data, topic
     assert {"/tf", "/scene", "/planner/decision", "/supervisor", "/kpi"} <= set(mcap)
     # /tf decodes as foxglove.FrameTransforms with the robot's links and the hand
     assert g["tf"], "no /tf message received"

@@ -400,6 +400,24 @@ class Cell:
         self.set_joint_targets(q)
         mujoco.mj_forward(self.model, self.data)
 
+    def static_boxes(self) -> list[dict]:
+        """The table, its legs, the fixture plate and the product outline as world boxes, for viewers:
+        ``{name, centre, half_size, quat_xyzw, rgba}``."""
+        m, d = self.model, self.data
+        out = []
+        for g in range(m.ngeom):
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX or not (
+                    name in ("table", "fixture_plate", "product_outline") or name.startswith("table_leg")):
+                continue
+            q = np.empty(4)
+            mujoco.mju_mat2Quat(q, d.geom_xmat[g])
+            out.append({"name": name, "centre": [float(x) for x in d.geom_xpos[g]],
+                        "half_size": [float(x) for x in m.geom_size[g]],
+                        "quat_xyzw": [float(q[1]), float(q[2]), float(q[3]), float(q[0])],
+                        "rgba": [float(x) for x in m.geom_rgba[g]]})
+        return out
+
     def tcp_position(self) -> np.ndarray:
         """World position of the screwdriver tip."""
         return self.data.site_xpos[self._tcp].copy()

@@ -21,7 +21,7 @@ import rerun as rr
 import rerun.urdf as rru
 
 from twin.events import CanFrame, DecisionMade, Frame, ProtectiveStop, Record, SafetyViolation
-from twin.recorder.blueprint import blueprint
+from twin.recorder.blueprint import blueprint, cell_camera
 
 STATE_COLOURS = {
     "pending": (25, 25, 25),
@@ -38,7 +38,8 @@ def _package_root() -> str:
 
 class RerunSink:
     def __init__(self, path: Path, run_id: str, task_positions: dict[str, tuple[float, float, float]],
-                 urdf_path: Path | None = None, serve: tuple[str, int] | None = None):
+                 urdf_path: Path | None = None, serve: tuple[str, int] | None = None,
+                 scenery: list[dict] | None = None, robot_base: tuple[float, float, float] = (0.0, 0.0, 0.0)):
         self.path = Path(path)
         self.rec = rr.RecordingStream("hrc-twin", recording_id=run_id)
         if serve is None:
@@ -49,6 +50,8 @@ class RerunSink:
         self.task_ids = list(task_positions)
         self.task_xyz = np.array([task_positions[t] for t in self.task_ids], dtype=np.float32)
         self.urdf_path = urdf_path
+        self.scenery = list(scenery or [])  # static boxes: table, legs, fixture, product (Cell.static_boxes)
+        self.robot_base = robot_base
         self.joints: list[Any] = []
         self._buf: dict[str, list] = {k: [] for k in ("t", "q", "hand", "tcp", "sr", "sep", "sp", "stop", "ovr")}
         self._last_states: dict[str, str] | None = None
@@ -56,8 +59,18 @@ class RerunSink:
 
     def start(self, meta: dict[str, Any]) -> None:
         rec = self.rec
-        rec.send_blueprint(blueprint())
+        rec.send_blueprint(blueprint(cell_camera(self.scenery, self.robot_base) if self.scenery else None))
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        # The URDF's links live in the named frame "world" (rerun.urdf); the cell's own entities join it, or the
+        # 3D view would draw the arm alone (an entity path's implicit frame is "tf#/<path>", not connected to it).
+        for path in ("world/tasks", "world/hand", "world/hand/safety_range", "world/tcp", "world/predicted_hand",
+                     *(f"world/cell/{b['name']}" for b in self.scenery)):
+            rec.log(path, rr.CoordinateFrame("world"), static=True)
+        for b in self.scenery:
+            rgba = [int(round(255 * c)) for c in b["rgba"]]
+            rec.log(f"world/cell/{b['name']}", rr.Boxes3D(
+                centers=[b["centre"]], half_sizes=[b["half_size"]], quaternions=[rr.Quaternion(xyzw=b["quat_xyzw"])],
+                colors=[rgba], fill_mode="solid"), static=True)
         if self.urdf_path is not None:
             os.environ.setdefault("ROS_PACKAGE_PATH", _package_root())
             rec.log_file_from_path(self.urdf_path, static=True)
