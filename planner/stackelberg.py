@@ -54,12 +54,13 @@ Readings of the paper (where it leaves things open):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from planner import rules
 from planner.base import NotApplicable, PlannerBase
 from planner.domain import (
     Assignment,
@@ -69,9 +70,6 @@ from planner.domain import (
     Product,
     Task,
     Vec3,
-    available,
-    human_may_do,
-    robot_may_do,
 )
 
 # 001 Table 9, solution n.1 (the smallest T of the paper's front): the default weights.
@@ -148,17 +146,6 @@ def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     return w_h, w_c
 
 
-def in_working_range(task: Task, cell: CellSpec) -> bool:
-    """001 Fig. 1: the cobot reaches an annulus around its base (radius in the table plane)."""
-    r = math.hypot(task.position[0] - cell.robot_base[0], task.position[1] - cell.robot_base[1])
-    lo, hi = cell.working_range
-    return lo - 1e-9 <= r <= hi + 1e-9
-
-
-def cobot_can(task: Task, cell: CellSpec) -> bool:
-    return robot_may_do(task, cell) and in_working_range(task, cell)
-
-
 def _minmax(x: np.ndarray) -> np.ndarray:
     lo, hi = x.min(), x.max()
     if hi - lo < 1e-12:
@@ -221,8 +208,13 @@ def build_geometry(
     *,
     sequential: bool = False,
     separation: bool = True,
+    conflict: Callable[[str, str], bool] | None = None,
 ) -> Geometry:
-    """Normalised utility terms (001 Eq. 4-7, 9-10, Tables 3-4) and constraint 1 for every joint action."""
+    """Normalised utility terms (001 Eq. 4-7, 9-10, Tables 3-4) and constraint 1 for every joint action.
+
+    ``conflict(human_task, cobot_task)``: the two may not be started together (e.g. AND/OR alternatives,
+    ``planner.rules.exclusive``); such joint actions are not admissible.
+    """
     # Per action: x, y, z, travel, state, is-task, works, rusted.
     H = np.array([(*a.position, a.travel, a.state, a.kind == "task", a.works, a.rusted) for a in human], float)
     C = np.array([(*a.position, a.travel, a.state, a.kind == "task", a.works, a.rusted) for a in cobot], float)
@@ -238,7 +230,8 @@ def build_geometry(
     pen2 = np.minimum(s_c, 0.0)                                       # 001 Eq. (7)
     penalty = 0.5 * pen1[:, None] + 0.5 * pen2[None, :]               # 001 Eq. (8), last term
     if separation:
-        sr = np.where((H[:, 7] > 0) & works_h, cell.sr2, cell.sr1)   # 001 Eq. (1)
+        # 001 Eq. (1): the range in force for the task the human works on or heads to (the rule book's).
+        sr = np.array([rules.safety_range(cell, a if a.works else None) for a in human])
         ok = ~(works_h[:, None] & works_c[None, :]) | (d > sr[:, None])  # 001 Sec. 3.2 constraint 1
     else:
         ok = np.ones(d.shape, dtype=bool)
@@ -246,6 +239,10 @@ def build_geometry(
     for i, a in enumerate(human):
         if a.kind == "task" and a.task in cobot_tasks:
             ok[i, cobot_tasks[a.task]] = False                        # one task, one worker
+        if conflict is not None and a.kind == "task":
+            for t, j in cobot_tasks.items():
+                if conflict(a.task, t):
+                    ok[i, j] = False                                  # 002 Eq. (16): not both alternatives
     if sequential:
         one = task_h[:, None] ^ task_c[None, :]
         ok &= one & ~(task_h[:, None] & works_c[None, :]) & ~(works_h[:, None] & task_c[None, :])
@@ -335,8 +332,8 @@ class StackelbergPlanner(PlannerBase):
             self._cache_product = product  # keeps id(product) from being reused while cached
         self.rep_radius = rep_radius
         cell = product.cell
-        self._cobot_ok = {t.id: cobot_can(t, cell) for t in product.tasks}
-        self._human_ok = {t.id: human_may_do(t) for t in product.tasks}
+        self._cobot_ok = {t.id: rules.may_do("robot", t, cell) for t in product.tasks}
+        self._human_ok = {t.id: rules.may_do("human", t, cell) for t in product.tasks}
         nobody = [t.id for t in product.tasks if not self._cobot_ok[t.id] and not self._human_ok[t.id]]
         if nobody:
             raise NotApplicable(f"tasks {', '.join(nobody)} are hazardous for the human and outside the "
@@ -388,7 +385,7 @@ class StackelbergPlanner(PlannerBase):
         return out
 
     def _key(self, state: CellState) -> tuple:
-        parts: list[Any] = [state.done, state.remaining]
+        parts: list[Any] = [state.done, state.remaining, state.blocked]
         for w in ("human", "robot"):
             ws = state.workers[w]
             moving = False
@@ -416,16 +413,20 @@ class StackelbergPlanner(PlannerBase):
         return self.geometry(state).game(self.w_h, self.w_c, allow_idle=self.give_up or not both_free)
 
     def _build_geometry(self, state: CellState) -> Geometry:
-        pool = available(self.product, state.done, state.remaining)
+        pool = rules.available_now(self.product, state)
+        pool = {w: [t for t in pool if (t.id, w) not in state.blocked] for w in ("human", "robot")}
         acts = {}
         for w, other in (("human", "robot"), ("robot", "human")):
             if state.workers[w].busy:
                 acts[w] = [self._busy_action(w, state)]
             else:
-                reserved = None if state.workers[other].busy else self._engaged(other, state, pool)
-                acts[w] = self._free_actions(w, state, pool, reserved)
-        return build_geometry(acts["human"], acts["robot"], self.product.cell,
-                              sequential=self.product.cell.mode == "sequential", separation=self.separation)
+                reserved = None if state.workers[other].busy else self._engaged(other, state, pool[other])
+                acts[w] = self._free_actions(w, state, pool[w], reserved)
+        product = self.product
+        conflict = (lambda a, b: rules.exclusive(product.task(a), product.task(b))) if product.has_alternatives else None
+        return build_geometry(acts["human"], acts["robot"], product.cell,
+                              sequential=product.cell.mode == "sequential", separation=self.separation,
+                              conflict=conflict)
 
     def _solve(self, state: CellState) -> tuple[Geometry, int, int, float, float]:
         both_free = not state.workers["human"].busy and not state.workers["robot"].busy

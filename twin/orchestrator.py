@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from planner import rules
 from planner.domain import (
     Assignment,
     CellState,
@@ -51,14 +52,15 @@ from planner.domain import (
     Product,
     Task,
     WorkerState,
-    available,
-    may_do,
-    unreachable,
 )
+from planner.domain import TaskBlocked as PlannerTaskBlocked
 from planner.domain import TaskDone as PlannerTaskDone
 from planner.domain import TaskFailed as PlannerTaskFailed
 from planner.registry import make as make_planner
+from planner.rules import Violation, ViolationKind
 from twin import events as ev
+from twin import watchdog as wd
+from twin.errors import UserError
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig
 from twin.scenario import Scenario
@@ -80,15 +82,24 @@ class TwinConfig:
     bus: str = "virtual"
     bus_channel: str = "hrc-twin-screwdriver"
     external_emulator: bool = False
+    emulator_timeout_s: float = 10.0  # how long to wait for an external emulator's first heartbeat
     # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
     # exactly when the screwdriver emulator runs as its own, real-time process.
     realtime: bool | None = None
     handover_after: int | None = None  # hand a task the robot keeps failing to the human
     ssm: SSMConfig = field(default_factory=SSMConfig)
+    # Liveness (twin.watchdog): simulated seconds without progress before a stall is handled, and the
+    # failures of one (task, worker) pairing after which it is blocked (planner.rules.FailureCap).
+    watchdog_s: float = wd.DEFAULT_TIMEOUT_S
+    failure_cap: int = rules.DEFAULT_FAILURE_CAP
 
 
-class TwinError(Exception):
-    """A run cannot start (bad scenario for the cell, unreachable task...)."""
+class TwinError(UserError):
+    """A run cannot start (bad scenario for the cell, unreachable task, no emulator...)."""
+
+
+class EmulatorUnavailable(TwinError):
+    """``--external-emulator``: no emulator answers on the bus (the message names the bus and the fix)."""
 
 
 @dataclass
@@ -160,6 +171,9 @@ class Twin:
         from drivers.screwdriver.bus import open_bus
         from drivers.screwdriver.driver import ScrewdriverDriver
 
+        if self.cfg.external_emulator and self.cfg.bus == "virtual":
+            raise EmulatorUnavailable("--external-emulator: the virtual bus lives inside this process, so no other process "
+                            "can reach it; use --bus udp_multicast or --bus socketcan")
         self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
         self.emulator = None
         self.emu_bus = None
@@ -170,6 +184,18 @@ class Twin:
             # Idle status every 100 ms (10 ms while loosening): the same information, a tenth of the frames.
             self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed), idle_status_period_s=0.1)
         self.driver = ScrewdriverDriver(self.bus)
+        if self.cfg.external_emulator:
+            self._await_emulator()
+
+    def _await_emulator(self) -> None:
+        """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
+        if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
+            self.bus.shutdown()
+            self.human.terminate()
+            raise EmulatorUnavailable(
+                f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
+                f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
+                f"with `python -m drivers.screwdriver.emulator --bus {self.cfg.bus} --channel {self.cfg.bus_channel}`")
 
     def _make_predictor(self):
         if self.cfg.predictor in (None, "", "none"):
@@ -184,6 +210,8 @@ class Twin:
 
         ``progress(t, estimate)`` is called about once per simulated second.
         """
+        from twin.runfolder import DiskFull, is_disk_full, signals_held
+
         interrupted = False
         reason = "finished"
         previous = signal.getsignal(signal.SIGTERM)
@@ -192,26 +220,44 @@ class Twin:
         except ValueError:  # not the main thread
             previous = None
         setup0 = time.perf_counter()
-        self._open_logs()
-        self._estimate_s = self._estimate()
-        # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
-        # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
-        self.setup_s = time.perf_counter() - setup0
-        wall0 = time.perf_counter()
+        wall0 = setup0
+        # Everything from the first file opened is inside the try: an interrupt while the logs open still
+        # closes what was opened and writes a summary marked interrupted.
         try:
+            self._open_logs()
+            self._estimate_s = self._estimate()
+            # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
+            # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
+            self.setup_s = time.perf_counter() - setup0
+            wall0 = time.perf_counter()
             reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
             reason = "interrupted"
         except BaseException as exc:
             interrupted = True
-            reason = f"error: {type(exc).__name__}: {exc}"
-            self._finish(wall0, interrupted, reason)
+            full = is_disk_full(exc)
+            reason = (f"incomplete: disk full ({getattr(exc, 'strerror', None) or exc})" if full
+                      else f"error: {type(exc).__name__}: {exc}")
+            with signals_held():
+                try:
+                    self._finish(wall0, interrupted, reason)
+                except OSError as exc2:
+                    if not (full and is_disk_full(exc2)):
+                        raise
+            if full:
+                raise DiskFull(f"disk full while recording ({getattr(exc, 'strerror', None) or exc}); what was "
+                               "written stays readable, the summary is marked incomplete") from None
             raise
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
-        return self._finish(wall0, interrupted, reason)
+        with signals_held():
+            summary = self._finish(wall0, interrupted, reason)
+        if getattr(self, "_disk_full", None) is not None:
+            raise DiskFull(f"disk full while closing the logs ({self._disk_full.strerror or self._disk_full}); what "
+                           "was written stays readable, the summary is marked incomplete")
+        return summary
 
     def _loop(self, progress) -> str:
         h = self.h
@@ -229,7 +275,16 @@ class Twin:
         self.makespan = 0.0
         self._tasks_done_seen = 0
         self._need_round = True
-        self._aside_for: str | None = None
+        self._aside_for: tuple[str, int] | None = None
+        self._aside_attempt = 0
+        self.cap = rules.FailureCap(product, self.cfg.failure_cap)
+        self.watchdog = wd.ProgressWatchdog(self.cfg.watchdog_s)
+        self.ladder = wd.StallLadder()
+        self._task_event = False
+        self._stop_reason: str | None = None
+        self._stall_excluded: set[tuple[str, str]] = set()
+        self._last_refused: list[Violation] = []
+        self._last_stop_distance = 0.0
         max_steps = int(round(self.cfg.max_sim_time / h))
         self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
                                       self.cfg.seed, h, product.cell.mode))
@@ -249,7 +304,7 @@ class Twin:
                     time.sleep(ahead)
             if not any(self.active.values()) and self._nothing_left():
                 self.makespan = t
-                return "finished"
+                return "blocked" if self.cap.tasks else "finished"
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
             held = self.supervisor is not None and self.supervisor.tick(self, t)
@@ -259,20 +314,18 @@ class Twin:
                 self._round(t)
             self._step(n)
             n += 1
+            if self._stop_reason is not None:
+                return self._stop_reason
             if progress is not None and n >= next_progress:
                 progress(n * h, estimate)
                 next_progress = n + int(round(1.0 / h))
 
     def _nothing_left(self) -> bool:
-        """No task left that may still be done: AND/OR alternatives ruled out (002 Eq. 16) or excluded
-        by a selective planner's plan, as in the kinematic evaluator."""
-        if not self.remaining:
-            return True
-        left = set(self.remaining) - unreachable(self.product, self.done)
+        """No task left that may still be done (planner.rules.nothing_left), as in the kinematic evaluator."""
         fn = getattr(self.planner, "excluded_tasks", None)
-        if left and fn is not None:
-            left -= set(fn())
-        return not left
+        return rules.nothing_left(self.product, self.remaining, self.done,
+                                  excluded=fn() if (fn is not None and self.remaining) else (),
+                                  blocked_tasks=self.cap.tasks)
 
     def _free_workers(self) -> list[str]:
         free = [w for w in ("human", "robot") if self.active[w] is None]
@@ -291,6 +344,7 @@ class Twin:
             t=t, done=frozenset(self.done), remaining=tuple(self.remaining), workers=workers,
             failures=tuple(self.failures), round=self.round, last_human_task=self.last_human_task,
             in_progress=tuple(a.task.id for a in self.active.values() if a is not None),
+            blocked=frozenset(self.cap.pairs | self._stall_excluded),
         )
 
     def _round(self, t: float) -> None:
@@ -303,9 +357,10 @@ class Twin:
         wall = time.perf_counter()
         decision = self.planner.decide(state)
         latency_ms = (time.perf_counter() - wall) * 1e3
-        assignments = self._admissible(decision.assignments, free, t)
-        if self.product.cell.mode == "sequential":
-            assignments = assignments[:1]
+        assignments, refused = rules.admit(self.product, state, decision.assignments, blocked=state.blocked)
+        for v in refused:
+            self._violation(v)
+        self._last_refused = refused
         predicted = None
         predicted_dir = None
         human_task = next((a.task for a in assignments if a.worker == "human"), None)
@@ -348,32 +403,18 @@ class Twin:
             self.planner.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))  # type: ignore[arg-type]
         return go, vetoed
 
-    def _admissible(self, assignments, free: list[str], t: float) -> list[Assignment]:
-        ok: list[Assignment] = []
-        avail = {task.id for task in available(self.product, frozenset(self.done), tuple(self.remaining))}
-        for a in assignments:
-            task = self.product.task(a.task) if a.task in self.product.ids else None
-            problem = None
-            if task is None or a.task not in avail or any(b.task == a.task for b in ok):
-                problem = "task not available"
-            elif a.worker not in free or any(b.worker == a.worker for b in ok):
-                problem = "worker not free"
-            elif not may_do(a.worker, task, self.product.cell):
-                problem = "hazardous task for the human" if a.worker == "human" else "task the cobot may not do"
-                self.metrics.unsafe_assignments += 1
-            if problem:
-                v = {"kind": "invalid" if "available" in problem or "free" in problem else "unsafe",
-                     "t_s": round(t, 6), "task": a.task, "worker": a.worker, "detail": problem}
-                self.metrics.violations.append(v)
-                self._emit(t, ev.SafetyViolation("planner", f"{a.task}->{a.worker}: {problem}"))
-                continue
-            ok.append(a)
-        return ok
+    def _violation(self, v: Violation, separation: float | None = None) -> None:
+        """One typed violation into the summary and the event stream (planner.rules.Violation)."""
+        self.metrics.violations.append(v.to_json())
+        if v.kind in UNSAFE_ASSIGNMENT_KINDS:
+            self.metrics.unsafe_assignments += 1
+        self._emit(v.t, ev.SafetyViolation(v.kind.value, v.detail, separation, v.task, v.worker))
 
     def _dispatch(self, a: Assignment, t: float, predicted, predicted_dir) -> None:
         task = self.product.task(a.task)
         self.remaining.remove(task.id)
         self.active[a.worker] = _Active(task, a.worker, t, self.round)
+        self._task_event = True
         self.task_state[task.id] = "active"
         self._emit(t, ev.TaskStarted(task.id, a.worker, self.round))
         if a.worker == "human":
@@ -419,10 +460,10 @@ class Twin:
         self.override = status.override
         if status.stop_started or status.stop_ended:
             self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
+        self._last_stop_distance = status.stop_distance
         for v in status.violations:
-            self.metrics.violations.append({"kind": "ssm", "t_s": round(t1, 6), "task": None, "worker": "robot",
-                                            "detail": v})
-            self._emit(t1, ev.SafetyViolation("ssm", v, sep))
+            robot_task = self.active["robot"].task.id if self.active["robot"] is not None else None
+            self._violation(Violation(ViolationKind.SSM, t1, robot_task, "robot", v), sep)
         idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
         self.metrics.step(sep, hout.safety_range, idle, moved)
         self._clear_the_way(hout)
@@ -452,35 +493,82 @@ class Twin:
                                        "stopped": status.stopped})
             if (n + 1) % self.cfg.human_every == 0:
                 self.recorder.human(t1, self.human.outputs_dict(hout))
+        # 8. liveness (twin.watchdog)
+        if self.watchdog.step(t1, hand, tuple(float(x) for x in tcp), self._task_event):
+            self._on_stall(t1, sep, status)
+        elif self._task_event:
+            self.ladder.clear()
+            self._stall_excluded.clear()
+        self._task_event = False
 
-    def _clear_the_way(self, hout) -> None:
-        """An idle operator standing where the robot must work steps aside (FMU command 3).
+    def _clear_the_way(self, hout, *, attempt: int | None = None) -> bool:
+        """An idle operator standing in the robot's way steps aside (FMU command 3).
 
         The SSM monitor would otherwise hold the robot for as long as the operator
         rests there -- forever, on a product as small as the HDD where every
-        stand-by point lies within the safety range of some task. The operator
-        steps radially away from the robot's task point until the robot can pass
-        at full speed: the larger safety range plus the monitor's margins.
+        stand-by point lies within the safety range of some task. The way is the
+        whole path from the tool's *actual* position to its task point; the
+        operator goes to a point clear of it by the stop distance in force plus
+        the monitor's margins (twin.watchdog.aside_point). ``attempt`` (from the
+        watchdog, after a stall) asks for another direction. True when sent.
         """
         a = self.active["robot"]
-        if a is None or self.active["human"] is not None or self._aside_for == a.task.id:
-            return
+        if a is None or self.active["human"] is not None:
+            return False
+        if attempt is None and self._aside_for is not None and self._aside_for[0] == a.task.id:
+            return False
         p = a.task.position
+        tool = tuple(float(x) for x in self.cell.tcp_position())
         c = self.monitor.config
-        clear = self.product.cell.sr2 + c.uncertainty + c.resume_margin + c.slow_band / 2
-        if math.dist(self.hand, p) >= clear:
-            return
-        dx, dy = self.hand[0] - p[0], self.hand[1] - p[1]
-        norm = math.hypot(dx, dy)
-        if norm < 1e-6:  # straight above the task: step toward where the operator came from
-            hs = self.product.cell.human_start
-            dx, dy = hs[0] - p[0], hs[1] - p[1]
-            norm = math.hypot(dx, dy) or 1.0
-        aside = (p[0] + clear * 1.05 * dx / norm, p[1] + clear * 1.05 * dy / norm, max(self.hand[2], p[2]))
+        clear = max(self.product.cell.sr2 + c.uncertainty, self._last_stop_distance) + c.resume_margin + c.slow_band / 2
+        if attempt is None and wd.distance_to_segment(self.hand, tool, p) >= clear:
+            return False
+        k = self._aside_attempt if attempt is None else attempt
+        aside = wd.aside_point(self.hand, tool, p, clear * 1.05, k, fallback=self.product.cell.human_start)
+        if aside is None:
+            return False
         self.human.set_inputs(target_x=aside[0], target_y=aside[1], target_z=aside[2], command=3)
-        self._aside_for = a.task.id
+        self._aside_for = (a.task.id, k)
         self._emit(_clock(self.metrics.steps, self.h), ev.Message(
-            f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot"))
+            f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot "
+            f"(tool at ({tool[0]:.3f}, {tool[1]:.3f}), clearance {clear:.3f} m)"))
+        return True
+
+    def _on_stall(self, t: float, sep: float, status) -> None:
+        """The watchdog saw no progress: step aside, then re-plan without the stalled pairing, then end."""
+        robot, human = self.active["robot"], self.active["human"]
+        can_aside = robot is not None and human is None
+        free = self._free_workers()
+        can_replan = bool(free) and bool(self.remaining)
+        action = self.ladder.next_action(can_aside, can_replan)
+        self.watchdog.reset(t, self.hand, tuple(float(x) for x in self.cell.tcp_position()))
+        if action == "aside":
+            self._aside_attempt += 1
+            if self._clear_the_way(self.human.outputs(), attempt=self._aside_attempt):
+                return
+            action = self.ladder.next_action(False, can_replan)
+        if action == "replan":
+            excluded = {(v.task, v.worker) for v in self._last_refused if v.task and v.worker}
+            self._stall_excluded |= excluded
+            self._need_round = True
+            without = " without " + ", ".join(f"{a}->{b}" for a, b in sorted(excluded)) if excluded else ""
+            self._emit(t, ev.Message(f"no progress for {self.watchdog.timeout_s:.0f} s: re-plan{without}"))
+            return
+        blocker, blocked, why = self._who_blocks(sep, status)
+        self._emit(t, ev.Deadlock(blocker, blocked, why, round(t - self.watchdog.timeout_s, 6)))
+        self.deadlock = {"blocker": blocker, "blocked": blocked, "reason": why}
+        self._stop_reason = "deadlock"
+
+    def _who_blocks(self, sep: float, status) -> tuple[str, str, str]:
+        robot, human = self.active["robot"], self.active["human"]
+        if robot is not None and status.stopped:
+            who = "human" if human is None else f"human (on {human.task.id})"
+            return who, f"robot (on {robot.task.id})", (
+                f"protective stop: the hand is {sep:.3f} m from the tool, stop distance {status.stop_distance:.3f} m")
+        left = sorted(set(self.remaining) - set(rules.blocked_closure(self.product, self.cap.tasks, self.done)))
+        refused = "; ".join(f"{v.task}->{v.worker}: {v.kind.value}" for v in self._last_refused)
+        return "planner " + self.cfg.planner, ", ".join(self._free_workers()) or "cell", (
+            f"no admissible assignment for tasks {', '.join(left)}" + (f" (refused: {refused})" if refused else ""))
 
     def _end_task(self, worker: str, t: float, outcome: str, detail: dict[str, Any]) -> None:
         a = self.active[worker]
@@ -488,6 +576,7 @@ class Twin:
             return
         self.active[worker] = None
         self._need_round = True
+        self._task_event = True
         tid = a.task.id
         entry = {"task": tid, "worker": worker, "start_s": round(a.start_s, 6), "end_s": round(t, 6),
                  "outcome": "done" if outcome == "done" else "failed"}
@@ -503,13 +592,21 @@ class Twin:
             self._emit(t, ev.TaskFinished(tid, worker, a.start_s, detail))
             self.planner.observe(PlannerTaskDone(tid, worker, t))  # type: ignore[arg-type]
         else:
-            self.remaining.append(tid)
             self.task_state[tid] = "failed"
             self.fail_count[tid] = self.fail_count.get(tid, 0) + 1
             self.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))  # type: ignore[arg-type]
             reason = str(detail.get("reason", outcome))
             self._emit(t, ev.TaskFailed(tid, worker, a.start_s, reason, detail))
             self.planner.observe(PlannerTaskFailed(tid, worker, t, reason))  # type: ignore[arg-type]
+            pair_blocked, task_blocked = self.cap.failed(tid, worker)
+            if task_blocked:
+                self.task_state[tid] = "blocked"
+            else:
+                self.remaining.append(tid)
+            if pair_blocked:
+                who = None if task_blocked else worker
+                self._emit(t, ev.TaskBlocked(tid, who, self.cap.cap, reason))
+                self.planner.observe(PlannerTaskBlocked(tid, who, t, self.cap.cap, reason))  # type: ignore[arg-type]
 
     def _standby_reached(self, t: float, hout) -> None:
         p = self.pending_standby
@@ -567,24 +664,62 @@ class Twin:
 
     # -- recording ---------------------------------------------------------------------------
     def _open_logs(self) -> None:
-        if not (self.cfg.logging and self.out_dir):
+        if not self.out_dir:
+            return
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._reserve_summary()
+        if not self.cfg.logging:
             return
         from twin.cell.description import URDF
         from twin.recorder import Recorder
         from twin.recorder.mcap_sink import McapSink
 
-        self.out_dir.mkdir(parents=True, exist_ok=True)
         positions = {t.id: t.position for t in self.product.tasks}
-        sinks = [McapSink(self.out_dir / "run.mcap", positions)]
+        # Each sink joins the recorder as soon as it exists, so whatever was opened gets closed.
+        self.recorder = Recorder([])
+        self.recorder.sinks.append(McapSink(self.out_dir / "run.mcap", positions))
         if self.cfg.rerun:
             from twin.recorder.rerun_sink import RerunSink
 
-            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
-                                   serve=getattr(self.supervisor, "rerun_serve", None),
-                                   scenery=self.cell.static_boxes(), robot_base=self.product.cell.robot_base))
-        self.recorder = Recorder(sinks)
+            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
+                                                 serve=getattr(self.supervisor, "rerun_serve", None),
+                                                 scenery=self.cell.static_boxes(),
+                                                 robot_base=self.product.cell.robot_base))
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
+
+    # Room kept in summary.json from the start, so a disk that fills up still gets a summary marked incomplete.
+    SUMMARY_RESERVE = 64 * 1024
+
+    def _reserve_summary(self) -> None:
+        placeholder = json.dumps({"run_id": self.run_id, "scenario": self.scenario.name, "finished": False,
+                                  "interrupted": True, "incomplete": True, "end_reason": "running"})
+        (self.out_dir / "summary.json").write_text(placeholder + " " * (self.SUMMARY_RESERVE - len(placeholder)))
+
+    def _write_summary(self, summary: dict[str, Any]) -> None:
+        """summary.json via a temporary file; on a full disk, a compact summary in the reserved room."""
+        from twin.runfolder import is_disk_full
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        final = self.out_dir / "summary.json"
+        tmp = self.out_dir / "summary.json.tmp"
+        try:
+            tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
+            tmp.replace(final)
+            return
+        except OSError as exc:
+            tmp.unlink(missing_ok=True)
+            if not (is_disk_full(exc) and final.exists()):
+                raise
+        compact = {k: v for k, v in summary.items() if not isinstance(v, (list, dict))}
+        compact["incomplete"] = True
+        text = json.dumps(compact).encode()
+        if len(text) > final.stat().st_size:
+            text = json.dumps({k: summary.get(k) for k in ("run_id", "scenario", "planner", "seed", "end_reason")}
+                              | {"incomplete": True, "finished": False}).encode()
+        with final.open("r+b") as fh:  # overwrites blocks it already holds: no new space needed
+            fh.write(text)
+            fh.truncate(len(text))
 
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
@@ -629,32 +764,55 @@ class Twin:
             finished=reason == "finished", reason=reason,
             extra={"run_id": self.run_id, "mode": self.product.cell.mode, "setup_s": round(self.setup_s, 6),
                    "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
+                   "blocked": sorted(rules.blocked_closure(self.product, self.cap.tasks, self.done))
+                   if hasattr(self, "cap") else [],
+                   "deadlock": getattr(self, "deadlock", None),
                    **(self.supervisor.finish(self) if self.supervisor is not None else {})},
         )
+        from twin.runfolder import is_disk_full
+
+        if reason.startswith("incomplete"):
+            summary["incomplete"] = True
         try:
             if self.recorder is not None:
                 t_end = _clock(self.metrics.steps, self.h)
-                self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
-                # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
-                # deterministic; what depends on the wall clock goes into a metadata record of its own.
-                self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
-                self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
-                self.recorder.close()
+                try:
+                    self._emit(t_end, ev.RunFinished(interrupted, makespan, reason))
+                    # The whole KPI object, so an offline review needs nothing but the MCAP. Message payloads stay
+                    # deterministic; what depends on the wall clock goes into a metadata record of its own.
+                    self.recorder.kpi(t_end, {"final": True, **deterministic_view(summary)})
+                    self.recorder.metadata("wall_clock", {k: summary[k] for k in WALL_CLOCK_KEYS})
+                finally:
+                    self.recorder.close()
+        except OSError as exc:
+            if not is_disk_full(exc):
+                raise
+            summary["incomplete"] = True
+            if not reason.startswith("incomplete"):
+                summary["end_reason"] = f"incomplete: disk full while closing the logs ({exc.strerror or exc})"
+            self._disk_full = exc
         finally:
             if getattr(self, "can_log", None) is not None:
-                self.can_log.close()
+                try:
+                    self.can_log.close()
+                except OSError as exc:
+                    if not is_disk_full(exc):
+                        raise
+                    summary["incomplete"] = True
             for bus in (self.bus, self.emu_bus):
                 if bus is not None:
                     bus.shutdown()
             if hasattr(self.human, "terminate"):
                 self.human.terminate()
             if self.out_dir is not None:
-                self.out_dir.mkdir(parents=True, exist_ok=True)
-                tmp = self.out_dir / "summary.json.tmp"
-                tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
-                tmp.replace(self.out_dir / "summary.json")
+                self._write_summary(summary)
         self._summary = summary
         return summary
+
+
+# Violations counted as unsafe assignments in the summary: a task given to a worker that may never do it.
+UNSAFE_ASSIGNMENT_KINDS = frozenset({ViolationKind.HAZARDOUS_TO_HUMAN, ViolationKind.RUSTED_TO_ROBOT,
+                                     ViolationKind.ABILITY, ViolationKind.OUT_OF_RANGE})
 
 
 def _clock(n: int, h: float) -> float:

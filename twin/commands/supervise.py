@@ -19,7 +19,7 @@ def register(app: typer.Typer) -> None:
         """Play a supervision policy against a live twin over the Foxglove WebSocket protocol."""
         import json
 
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.live.client import ProtocolError
         from twin.live.policy import PolicyError, load_policy, supervise
 

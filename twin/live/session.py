@@ -32,13 +32,13 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from planner.domain import Assignment, available, may_do
+from planner import rules
+from planner.domain import Assignment
 from twin.events import SupervisorAction
 from twin.live.params import PARAMS, check
 from twin.safety import SafetyMonitor
 
 OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
-REFUSAL_REASONS = {"human": "hazardous task for the human", "robot": "task the cobot may not do"}
 
 
 @dataclass(frozen=True)
@@ -141,6 +141,9 @@ class Supervision:
             self._wall0, self._sim0 = time.perf_counter(), t
             self._tap(twin)
         self._drain(twin, t)
+        if self.paused and getattr(twin, "watchdog", None) is not None:
+            # Standing still is what a pause asks for: not a stall for the liveness watchdog (twin.watchdog).
+            twin.watchdog.reset(t, twin.hand, tuple(float(x) for x in twin.cell.tcp_position()))
         if self.paused and self.pause_until is not None and t >= self.pause_until - 1e-9:
             cid, name = self.pause_by
             self._resume(twin, t, cid, name, "after the pause's simulated duration")
@@ -315,22 +318,23 @@ class Supervision:
         return out
 
     def _reassign_problem(self, twin, p: dict[str, Any], x: Assignment, worker: str) -> str:
-        """The cell's admission rules for the new pair (the same checks as the orchestrator's admission)."""
+        """The cell's rule book (``planner.rules.admission``) for the new pair, as if the planner had proposed it;
+        a supervisor's hazard mark counts as the task's own ``hazardous`` flag (000 Eq. 6)."""
         if worker not in ("human", "robot"):
             return f"unknown worker {worker!r}"
         if worker == x.worker:
             return f"task {x.task} is already assigned to the {worker}"
-        task = twin.product.task(x.task)
-        if x.task in self.hazardous:  # marked by a supervisor: the same rule as a scenario's hazardous task
-            task = replace(task, hazardous=True)
-        if not may_do(worker, task, twin.product.cell):  # type: ignore[arg-type]
-            return f"the cell's rules forbid it: {REFUSAL_REASONS[worker]}"
-        if worker not in p["free"] or any(y.worker == worker and y.task != x.task for y in p["assignments"]
-                                          if p["verdicts"].get(y.task, ("approve",))[0] != "veto"):
-            return f"the {worker} is not free"
-        avail = {tk.id for tk in available(twin.product, frozenset(twin.done), tuple(twin.remaining))}
-        if x.task not in avail:
-            return "task not available"
+        cell = twin.product.cell
+        if x.task in self.hazardous:
+            kind = rules.ability_problem(worker, replace(twin.product.task(x.task), hazardous=True), cell)
+            if kind is not None:
+                return f"the cell's rules forbid it: {kind.value} (task marked hazardous by the supervisor)"
+        state = p["state"]
+        taken = [y for y in p["assignments"] if y.task != x.task
+                 and p["verdicts"].get(y.task, ("approve",))[0] != "veto"]
+        v = rules.admission(twin.product, state, worker, x.task, taken=taken, blocked=state.blocked)
+        if v is not None:
+            return f"the cell's rules forbid it: {v.kind.value}: {v.detail}"
         return ""
 
     def _resume(self, twin, t: float, cid: int, name: str, detail: str) -> dict[str, Any]:
