@@ -239,6 +239,29 @@ def test_loopback_by_default() -> None:
     assert "127.0.0.1" in res.stdout
 
 
+def test_rerun_grpc_serves_loopback_beside_the_file(tmp_path) -> None:
+    from twin.recorder.rerun_sink import RerunSink
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sink = RerunSink(tmp_path / "run.rrd", "grpc-test", {"a": (0.4, 0.0, 0.1)}, serve=("127.0.0.1", port))
+    try:
+        sink.start({})
+        end = time.monotonic() + 10
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                assert time.monotonic() < end, "no Rerun gRPC server on loopback"
+                time.sleep(0.1)
+        assert sink.grpc.uri.startswith("rerun+http://127.0.0.1:")
+    finally:
+        sink.close()
+    assert (tmp_path / "run.rrd").stat().st_size > 0
+
+
 def _supervised_mcap(out: Path, policy: Path) -> list[tuple[str, int, bytes]]:
     proc, url = _start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120", "--max-sim-time", "25",
                             "--seed", "3")
