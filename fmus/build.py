@@ -11,7 +11,9 @@ written with fixed timestamps and sorted entries, so identical inputs give an
 identical file.  Concurrent builds are serialised with a lock file and the FMU
 is replaced atomically.
 
-Usage: ``python fmus/build.py [--force] [--quiet]``.  Exit status 2 with one
+Usage: ``python fmus/build.py [--force] [--quiet] [--out DIR]``.  The same
+:func:`build` makes the FMU a wheel carries (``setup.py``'s build hook) and
+the per-user copy ``twin fmu build`` writes (``--out``).  Exit status 2 with one
 line on stderr when gcc is missing or the sources are inconsistent.
 """
 
@@ -105,12 +107,13 @@ def _add(zf: zipfile.ZipFile, arcname: str, data: bytes, mode: int = 0o644) -> N
     zf.writestr(info, data)
 
 
-def build(force: bool = False, quiet: bool = False) -> Path:
+def build(force: bool = False, quiet: bool = False, out_dir: Path | None = None) -> Path:
     """Build the FMU if its inputs changed and return its path.
 
     Args:
         force: rebuild even when the stored digest matches.
         quiet: print nothing on success.
+        out_dir: where ``human_motion.fmu`` goes (default ``fmus/build/``).
 
     Raises:
         BuildError: gcc missing, inconsistent sources or a failed compile.
@@ -120,18 +123,20 @@ def build(force: bool = False, quiet: bool = False) -> Path:
     _check_guid()
     paths = _inputs()
     digest = _digest(paths, cc_version)
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
-    stamp = BUILD_DIR / f"{MODEL_IDENTIFIER}.sha256"
-    with open(BUILD_DIR / ".lock", "w") as lock:
+    build_dir = BUILD_DIR if out_dir is None else Path(out_dir)
+    fmu = build_dir / FMU_PATH.name
+    build_dir.mkdir(parents=True, exist_ok=True)
+    stamp = build_dir / f"{MODEL_IDENTIFIER}.sha256"
+    with open(build_dir / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if not force and FMU_PATH.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
+        if not force and fmu.is_file() and stamp.is_file() and stamp.read_text().strip() == digest:
             # Newer mtimes on unchanged sources (a fresh checkout): refresh the
-            # FMU's so that make and fmu_path() stop asking again.
-            os.utime(FMU_PATH)
+            # FMU's so that make stops asking again.
+            os.utime(fmu)
             if not quiet:
-                print(f"{FMU_PATH.relative_to(HERE.parent)} is up to date")
-            return FMU_PATH
-        with tempfile.TemporaryDirectory(dir=BUILD_DIR) as tmp:
+                print(f"{_shown(fmu)} is up to date")
+            return fmu
+        with tempfile.TemporaryDirectory(dir=build_dir) as tmp:
             lib = Path(tmp) / f"{MODEL_IDENTIFIER}{ext}"
             cmd = [cc, *CFLAGS, f"-I{include}", f"-I{SOURCE_DIR}", "-o", str(lib)]
             cmd += [str(SOURCE_DIR / s) for s in C_SOURCES] + ["-lm"]
@@ -139,28 +144,37 @@ def build(force: bool = False, quiet: bool = False) -> Path:
             if res.returncode != 0 or res.stderr.strip():
                 sys.stderr.write(res.stderr)
                 if res.returncode != 0:
-                    raise BuildError(f"{Path(cc).name} failed to compile {SOURCE_DIR.relative_to(HERE.parent)}")
-            tmp_fmu = Path(tmp) / FMU_PATH.name
+                    raise BuildError(f"{Path(cc).name} failed to compile {_shown(SOURCE_DIR)}")
+            tmp_fmu = Path(tmp) / fmu.name
             with zipfile.ZipFile(tmp_fmu, "w") as zf:
                 _add(zf, "modelDescription.xml", (SOURCE_DIR / "modelDescription.xml").read_bytes())
                 _add(zf, f"binaries/{platform}/{MODEL_IDENTIFIER}{ext}", lib.read_bytes(), 0o755)
                 for p in sorted(paths, key=lambda q: q.name):
                     if p.name != "modelDescription.xml":
                         _add(zf, f"sources/{p.name}", p.read_bytes())
-            os.replace(tmp_fmu, FMU_PATH)
+            os.replace(tmp_fmu, fmu)
         stamp.write_text(digest + "\n")
     if not quiet:
-        print(f"built {FMU_PATH.relative_to(HERE.parent)} ({platform}, {Path(cc).name})")
-    return FMU_PATH
+        print(f"built {_shown(fmu)} ({platform}, {Path(cc).name})")
+    return fmu
+
+
+def _shown(path: Path) -> str:
+    """``path`` relative to the checkout where it lies inside it, else absolute."""
+    try:
+        return str(path.resolve().relative_to(HERE.parent))
+    except ValueError:
+        return str(path)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Build fmus/build/human_motion.fmu")
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     parser.add_argument("--quiet", action="store_true", help="print nothing on success")
+    parser.add_argument("--out", type=Path, default=None, help="output folder (default fmus/build/)")
     args = parser.parse_args(argv)
     try:
-        build(force=args.force, quiet=args.quiet)
+        build(force=args.force, quiet=args.quiet, out_dir=args.out)
     except BuildError as exc:
         print(f"fmus/build.py: error: {exc}", file=sys.stderr)
         return 2

@@ -15,10 +15,12 @@ not continue from where the last one ended.
 from __future__ import annotations
 
 import ctypes
+import hashlib
+import importlib.resources
+import os
 import shutil
-import subprocess
-import sys
 import weakref
+import zipfile
 from collections.abc import Mapping
 from functools import lru_cache
 from pathlib import Path
@@ -47,13 +49,16 @@ __all__ = [
     "HumanOutputs",
     "INPUT_NAMES",
     "PARAMETER_NAMES",
+    "build_user_fmu",
     "fmu_path",
+    "user_fmu_path",
 ]
 
+# The checkout (the tests' root); an installed wheel has no checkout, only the package data below.
 REPO_ROOT = Path(__file__).resolve().parents[1]
-FMU_RELATIVE = Path("fmus") / "build" / "human_motion.fmu"
-_BUILD_SCRIPT = REPO_ROOT / "fmus" / "build.py"
-_SOURCE_DIR = REPO_ROOT / "fmus" / "human_motion"
+_FMUS = Path(str(importlib.resources.files("fmus")))
+_PACKAGE_FMU = _FMUS / "build" / "human_motion.fmu"
+_SOURCE_DIR = _FMUS / "human_motion"
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 
@@ -163,35 +168,84 @@ class FMUState:
         self._owner = weakref.ref(owner)
 
 
-def fmu_path(build: bool = True) -> Path:
-    """Path of ``fmus/build/human_motion.fmu`` in this repository.
+def fmu_path(build: bool = False) -> Path:
+    """The human-motion FMU the twin runs, found without building anything.
+
+    In this order: ``$HRC_TWIN_FMU`` when set; the package's own
+    ``fmus/build/human_motion.fmu`` (a wheel carries it, built by its build
+    hook; in a checkout ``make setup`` builds it); the per-user copy that
+    ``twin fmu build`` writes (:func:`user_fmu_path`). A copy whose
+    ``sources/`` differ from the installed C sources is out of date and is
+    not used.
 
     Args:
-        build: run ``fmus/build.py`` when the FMU is missing or older than its
-            sources (so tests on a fresh clone work).
+        build: build the per-user copy first when no up-to-date FMU is found
+            (``twin fmu build`` does this; a run never does).
 
     Raises:
-        HumanFMUError: the build failed (its one-line reason is in the message).
+        HumanFMUError: none found (the message says how to build one), or the build failed.
     """
-    path = REPO_ROOT / FMU_RELATIVE
-    if build and _BUILD_SCRIPT.is_file() and _needs_build(path):
-        res = subprocess.run(
-            [sys.executable, str(_BUILD_SCRIPT), "--quiet"], capture_output=True, text=True, check=False
-        )
-        if res.returncode != 0:
-            lines = res.stderr.strip().splitlines()
-            raise HumanFMUError(lines[-1] if lines else "fmus/build.py failed")
-    if not path.is_file():
-        raise HumanFMUError(f"{FMU_RELATIVE} not found; build it with `python fmus/build.py`")
-    return path
+    env = os.environ.get("HRC_TWIN_FMU")
+    if env:
+        if not Path(env).is_file():
+            raise HumanFMUError(f"HRC_TWIN_FMU={env}: no such file")
+        return Path(env)
+    shipped = _PACKAGE_FMU
+    if shipped.is_file() and _is_current(shipped):
+        return shipped
+    user = user_fmu_path()
+    if user.is_file() and _is_current(user):
+        return user
+    if build:
+        return build_user_fmu()
+    if shipped.is_file():
+        raise HumanFMUError(f"{shipped} is older than its C sources in {_SOURCE_DIR}: rebuild it with "
+                            "`make fmu` (in a checkout) or `twin fmu build`")
+    raise HumanFMUError(f"the human-motion FMU is not built ({shipped} not found): build it with "
+                        "`twin fmu build` (needs gcc) or, in a checkout, `make setup`")
 
 
-def _needs_build(path: Path) -> bool:
-    if not path.is_file():
-        return True
-    built = path.stat().st_mtime
-    sources = [_BUILD_SCRIPT, *_SOURCE_DIR.glob("*")]
-    return any(p.is_file() and p.stat().st_mtime > built for p in sources)
+def user_fmu_path() -> Path:
+    """The per-user FMU for the installed C sources: ``$XDG_CACHE_HOME/hrc-twin/fmu/<sources digest>/``
+    (``~/.cache`` when unset), so that another version's copy is never picked up."""
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "hrc-twin" / "fmu" / _sources_digest()[:16] / "human_motion.fmu"
+
+
+def build_user_fmu(force: bool = False) -> Path:
+    """Compile the installed C sources into :func:`user_fmu_path` (``twin fmu build``; needs gcc)."""
+    from fmus import build as fmu_build
+
+    try:
+        return fmu_build.build(force=force, quiet=True, out_dir=user_fmu_path().parent)
+    except fmu_build.BuildError as exc:
+        raise HumanFMUError(f"FMU build failed: {exc}") from None
+
+
+_SOURCE_NAMES = ("model.c", "fmi2_cs.c", "model.h", "prng.h", "buildDescription.xml")
+
+
+def _sources_digest() -> str:
+    h = hashlib.sha256()
+    for name in (*_SOURCE_NAMES, "modelDescription.xml"):
+        p = _SOURCE_DIR / name
+        h.update(name.encode())
+        h.update(p.read_bytes() if p.is_file() else b"")
+    return h.hexdigest()
+
+
+def _is_current(fmu: Path) -> bool:
+    """The FMU was built from the installed sources: its ``sources/`` and ``modelDescription.xml`` are theirs."""
+    if not _SOURCE_DIR.is_dir():
+        return True  # no sources to compare with
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            for name in _SOURCE_NAMES:
+                if zf.read(f"sources/{name}") != (_SOURCE_DIR / name).read_bytes():
+                    return False
+            return zf.read("modelDescription.xml") == (_SOURCE_DIR / "modelDescription.xml").read_bytes()
+    except (OSError, KeyError, zipfile.BadZipFile):
+        return False
 
 
 @lru_cache(maxsize=8)

@@ -20,6 +20,7 @@ step counter.
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import shutil
 import tempfile
@@ -33,7 +34,8 @@ from planner.predictor.base import COMFORT_DISTANCE, sector_of
 from planner.predictor.image import Window, hand_window, render
 from planner.predictor.rule import rule_direction
 
-DEFAULT_FMU = Path(__file__).resolve().parent.parent / "fmus" / "build" / "human_motion.fmu"
+# The package's FMU (twin.human_fmu.fmu_path finds the one a run uses, the per-user copy included).
+DEFAULT_FMU = Path(str(importlib.resources.files("fmus"))) / "build" / "human_motion.fmu"
 STEP = 0.05           # s, FMU communication step
 DATA_HAND_SPEED = 2.0  # m/s, only shortens the reach
 DATA_WORK_TIME = 0.1   # s

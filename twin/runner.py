@@ -60,12 +60,45 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
     return sc, cfg
 
 
-def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
+def wait_for_emulator(bus: str, channel: str, timeout_s: float) -> float:
+    """Block until the external screwdriver emulator's heartbeat (SD_Heartbeat, every 100 ms) or a status frame
+    is on the bus; return the seconds waited. A container started beside the emulator's is up before the
+    emulator listens, so ``--external-emulator`` waits here instead of the first command going unanswered.
+
+    Raises:
+        TimeoutError: nothing from the emulator within ``timeout_s``.
+    """
+    import time
+
+    from drivers.screwdriver.bus import open_bus
+    from drivers.screwdriver.codec import HEARTBEAT_ID, STATUS_ID
+
+    t0 = time.monotonic()
+    listener = open_bus(bus, channel)
+    try:
+        while (left := timeout_s - (time.monotonic() - t0)) > 0:
+            msg = listener.recv(min(left, 0.5))
+            if msg is not None and msg.arbitration_id in (HEARTBEAT_ID, STATUS_ID):
+                return time.monotonic() - t0
+    finally:
+        listener.shutdown()
+    raise TimeoutError(f"no screwdriver heartbeat on {bus}:{channel} within {timeout_s:g} s")
+
+
+def run_twin(scenario: str, *, out=None, quiet=False, emulator_timeout: float = 30.0, **kw) -> dict[str, Any]:
     from twin.cli import fail
+    from twin.human_fmu import HumanFMUError
     from twin.orchestrator import Twin, TwinError
 
     console = Console(stderr=True)
     sc, cfg = resolve_config(scenario, **kw)
+    if cfg.external_emulator:
+        from drivers.screwdriver.bus import BusConfigError
+
+        try:
+            wait_for_emulator(cfg.bus, cfg.bus_channel, emulator_timeout)
+        except (TimeoutError, BusConfigError) as exc:
+            fail(f"--external-emulator: {exc}")
     run_id = f"{sc.name}-{cfg.planner}-s{cfg.seed}"
     out_dir = Path(out) if out else REPO_LOGS / run_id
     from planner.plan_file import PlanError
@@ -74,7 +107,7 @@ def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:
         twin = Twin(sc, cfg, out_dir=out_dir, run_id=run_id)
     except TwinError as exc:
         fail(f"{sc.path}: {exc}")
-    except PlanError as exc:
+    except (PlanError, HumanFMUError) as exc:
         fail(str(exc))
     if quiet:
         summary = twin.run()

@@ -12,6 +12,7 @@ or ``run``); ``ScenarioError`` carries them all.
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import tomllib
 from dataclasses import dataclass, field, fields, replace
@@ -20,7 +21,8 @@ from typing import Any
 
 from planner.domain import CONTACT_KINDS, CellSpec, Product, Task, robot_may_do
 
-SCENARIO_DIR = Path(__file__).parent / "scenarios"
+# Package data (importlib.resources): the same folder in a checkout, an editable install and a wheel.
+SCENARIO_DIR = Path(str(importlib.resources.files("twin") / "scenarios"))
 DIRECTIONS = ("x+", "x-", "y+", "y-", "z+", "z-")
 
 

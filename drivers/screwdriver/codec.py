@@ -30,6 +30,7 @@ Every encoder checks every value against the DBC range before packing and raises
 from __future__ import annotations
 
 import functools
+import importlib.resources
 import math
 import zlib
 from dataclasses import dataclass, fields
@@ -39,7 +40,7 @@ from typing import Any
 
 import cantools
 
-DBC_PATH = Path(__file__).with_name("screwdriver.dbc")
+DBC_PATH = Path(str(importlib.resources.files("drivers.screwdriver") / "screwdriver.dbc"))  # package data
 _DB = cantools.database.load_file(str(DBC_PATH))
 _MESSAGES = {m.name: m for m in _DB.messages}
 

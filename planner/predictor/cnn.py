@@ -9,6 +9,7 @@ the centre of the most probable sector. Runs on the CPU in one thread.
 
 from __future__ import annotations
 
+import importlib.resources
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ from planner.domain import CellState, Product
 from planner.predictor.base import N_SECTORS, STANDBY_DISTANCE, Prediction, offset, sector_angle
 from planner.predictor.image import render_state
 
-SHIPPED = Path(__file__).with_name("cnn_v1.pt")
+SHIPPED = Path(str(importlib.resources.files("planner.predictor") / "cnn_v1.pt"))  # package data
 # What the scenario images look like (planner/predictor/image.py); weights only fit the layout they saw.
 IMAGE_LAYOUT = "hand-centred, shaded robot"
 

@@ -25,7 +25,7 @@ from twin.human_fmu import fmu_path
 
 @pytest.fixture(scope="session")
 def fmu() -> Path:
-    """The built FMU (built on demand, so a fresh clone works)."""
+    """The built FMU (tests/conftest.py builds it before collection)."""
     return fmu_path()
 
 

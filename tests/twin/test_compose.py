@@ -122,18 +122,41 @@ def test_topology_is_declared() -> None:
     assert twin[twin.index("--bus") + 1] == "udp_multicast" == emu[emu.index("--bus") + 1]
     assert twin[twin.index("--channel") + 1] == emu[emu.index("--channel") + 1]
     assert set(svcs["twin"]["networks"]) & set(svcs["screwdriver"]["networks"])
-    assert svcs["twin"]["depends_on"]["screwdriver"]["condition"] == "service_healthy"
+    # The twin waits for the emulator's heartbeat itself (--external-emulator): it depends on the emulator's
+    # container being started, never on a healthcheck (podman runs none without systemd).
+    assert svcs["twin"]["depends_on"] == ["screwdriver"]
+    assert "--emulator-timeout" in twin
+    assert "healthcheck" in svcs["screwdriver"]
+    for name, svc in svcs.items():
+        deps = svc.get("depends_on", {})
+        if isinstance(deps, dict):
+            assert all(d.get("condition") != "service_healthy" for d in deps.values()), name
     assert svcs["viewer"]["depends_on"]["twin"]["condition"] == "service_completed_successfully"
-    # The twin writes its run where the viewer reads it, on the mounted ./logs.
+    # The twin writes its run where the viewer reads it, on the mounted ./logs; the viewer only reads.
     out = twin[twin.index("--out") + 1]
     assert service_argv(c, "viewer")[-1] == f"{out}/run.rrd"
-    for name in ("twin", "screwdriver", "viewer", "ray-head", "ray-worker"):
+    for name in ("twin", "screwdriver", "ray-head", "ray-worker"):
         assert "./logs:/app/logs" in svcs[name]["volumes"], name
-    assert any(str(p).endswith(":9090") for p in svcs["viewer"]["ports"])
+    assert svcs["viewer"]["volumes"] == ["./logs:/app/logs:ro"]
     for name in ("ray-head", "ray-worker"):
         assert svcs[name]["profiles"] == ["cluster"]
     for name in ("screwdriver", "twin", "viewer"):
         assert "profiles" not in svcs[name], f"{name} must start with a plain `docker compose up`"
+
+
+def test_hardening_is_declared() -> None:
+    c = _load()
+    for name, svc in c["services"].items():
+        assert svc["cap_drop"] == ["ALL"], name
+        assert "no-new-privileges:true" in svc["security_opt"], name
+    # The CAN bus and the cluster have no route out; published ports bind the loopback unless told otherwise.
+    assert c["networks"]["canbus"]["internal"] is True and c["networks"]["cluster"]["internal"] is True
+    ports = c["services"]["viewer"]["ports"]
+    assert ports and all(_expand(p, {}).startswith("127.0.0.1:") for p in ports), ports
+    assert all(_expand(p, {"PUBLISH_ADDRESS": "0.0.0.0"}).startswith("0.0.0.0:") for p in ports)
+    assert any(_expand(p, {}).endswith(":9090") for p in ports)
+    for name, svc in c["services"].items():
+        assert "ports" not in svc or name == "viewer", f"{name} publishes a port"
 
 
 @pytest.mark.parametrize("name", sorted(SERVICES))
@@ -165,23 +188,49 @@ def test_sweep_command_in_cluster_docs() -> None:
             assert tok in r.stdout, tok
 
 
-def test_dockerfile() -> None:
+def _dockerfile_stages() -> dict[str, list[str]]:
     text = (ROOT / "Dockerfile").read_text()
     code = "\n".join(ln for ln in text.splitlines() if not ln.strip().startswith("#"))
     lines = [ln.strip() for ln in code.replace("\\\n", " ").splitlines() if ln.strip()]
-    assert lines[0] == "FROM python:3.11-slim"
-    assert any("make setup" in ln for ln in lines if ln.startswith("RUN"))
-    assert any("gcc" in ln for ln in lines if ln.startswith("RUN"))
-    assert "download.pytorch.org/whl/cpu" in text
-    users = [ln.split()[1] for ln in lines if ln.startswith("USER ")]
+    stages: dict[str, list[str]] = {"": []}
+    name = ""
+    for ln in lines:
+        if ln.startswith("FROM "):
+            parts = ln.split()
+            name = parts[3] if len(parts) > 3 and parts[2].upper() == "AS" else f"#{len(stages)}"
+            stages[name] = []
+        stages[name].append(ln)
+    return stages
+
+
+def test_dockerfile() -> None:
+    stages = _dockerfile_stages()
+    assert stages[""] == ["ARG BASE_IMAGE=python:3.11-slim"]
+    assert stages["builder"][0] == stages["runtime"][0].replace(" AS runtime", " AS builder") == \
+        "FROM ${BASE_IMAGE} AS builder"
+    # The builder compiles (gcc) and makes the wheel; the runtime stage copies the venv and installs nothing.
+    assert any("gcc" in ln for ln in stages["builder"] if ln.startswith("RUN"))
+    assert any("pip wheel" in ln for ln in stages["builder"])
+    runtime = stages["runtime"]
+    assert not any("gcc" in ln or "apt-get" in ln or "pip install" in ln for ln in runtime)
+    assert "COPY --from=builder /opt/hrc-twin /opt/hrc-twin" in runtime
+    text = (ROOT / "Dockerfile").read_text()
+    assert "[dev" not in text and ".[ray]" not in text, "no dev extras in an image"
+    users = [ln.split()[1] for ln in runtime if ln.startswith("USER ")]
     assert users and users[-1] not in ("root", "0")
-    # The user is switched before the setup runs: nothing in the image's venv belongs to root.
-    assert lines.index(f"USER {users[-1]}") < next(i for i, ln in enumerate(lines) if "make setup" in ln)
-    assert 'ENTRYPOINT ["twin"]' in lines
+    assert 'ENTRYPOINT ["twin"]' in runtime
+    # The Ray image is the runtime image plus the ray extra, and ends as the same user.
+    ray = stages["ray"]
+    assert ray[0] == "FROM runtime AS ray" and ray[-1] == f"USER {users[-1]}"
+    assert any("ray-requirements.txt" in ln and "pip install" in ln for ln in ray)
+    # A plain `docker build .` gives the runtime image.
+    assert list(stages.values())[-1] == ["FROM runtime"]
+    # The offline/corporate hooks: pip's index settings as build arguments, a CA bundle as a build secret.
+    for arg in ("PIP_INDEX_URL", "PIP_EXTRA_INDEX_URL", "PIP_FIND_LINKS"):
+        assert f"ARG {arg}" in stages["builder"] and f"ARG {arg}" in ray
+    assert sum("--mount=type=secret,id=pip_cert" in ln for ln in text.splitlines()) == 2
     ignored = (ROOT / ".dockerignore").read_text().split()
     assert {".venv", "logs", ".git", "fmus/build"} <= set(ignored)
-    setup_targets = (ROOT / "Makefile").read_text()
-    assert "setup:" in setup_targets
 
 
 # --- (b) the services' commands, natively, in one private network ---------------------------------

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 import shlex
 import shutil
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-FOXGLOVE_LAYOUT = Path(__file__).resolve().parent.parent / "assets" / "foxglove_layout.json"
+FOXGLOVE_LAYOUT = Path(str(importlib.resources.files("twin") / "assets" / "foxglove_layout.json"))  # package data
 
 
 def _rerun_exe() -> str:

@@ -25,6 +25,8 @@ def register(app: typer.Typer) -> None:
         channel: str | None = typer.Option(None, "--channel", help="CAN channel (bus-specific)."),
         external_emulator: bool = typer.Option(False, "--external-emulator",
                                                help="Use a screwdriver emulator running as its own process."),
+        emulator_timeout: float = typer.Option(30.0, "--emulator-timeout",
+                                               help="--external-emulator: seconds to wait for its heartbeat."),
         no_log: bool = typer.Option(False, "--no-log", help="Write summary.json only (no MCAP/Rerun)."),
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
@@ -42,6 +44,8 @@ def register(app: typer.Typer) -> None:
             fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
         if horizon is not None and horizon < 1:
             fail(f"--horizon: must be >= 1, got {horizon}")
-        run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+        if not emulator_timeout > 0:
+            fail(f"--emulator-timeout: must be > 0, got {emulator_timeout}")
+        run_twin(emulator_timeout=emulator_timeout, scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)

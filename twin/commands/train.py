@@ -40,11 +40,15 @@ def register(app: typer.Typer) -> None:
         out = out or SHIPPED
         if out.suffix != ".pt":
             fail(f"--out: {out}: expected a .pt file")
-        from twin.predictor_data import DEFAULT_FMU
+        if fmu is None:
+            from twin.human_fmu import HumanFMUError, fmu_path
 
-        fmu = fmu or DEFAULT_FMU
+            try:
+                fmu = fmu_path()
+            except HumanFMUError as exc:
+                fail(f"--fmu: {exc}")
         if not fmu.is_file():
-            fail(f"--fmu: {fmu}: human-motion FMU not found (build it with `make fmu`)")
+            fail(f"--fmu: {fmu}: human-motion FMU not found (build it with `twin fmu build`)")
         report = run_training(samples=samples, seed=seed, out=out, epochs=epochs, fmu=fmu, threads=threads)
         typer.echo(f"cnn-v1 test accuracy {report['test_accuracy']:.3f} (rule-v1 {report['rule_v1_test_accuracy']:.3f}, "
                    f"FMU intended-sector ceiling {report['noise_ceiling']:.3f}); weights {out}")

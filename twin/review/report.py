@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib.resources
 import json
 import statistics
 from collections import Counter
@@ -24,7 +25,7 @@ from twin.review.kpis import FROM_FINAL, Kpis, latencies, recompute, stop_interv
 from twin.review.log import RunLog, read_run
 
 REVIEW_DIR = "review"
-TEMPLATE = Path(__file__).with_name("template.html")
+TEMPLATE = Path(str(importlib.resources.files("twin.review") / "template.html"))  # package data
 MAX_SNAPSHOTS = 4
 PAST = {"approve": "approved", "reject": "rejected"}
 # Fault codes of SD_Status.Fault (drivers/screwdriver/screwdriver.dbc).

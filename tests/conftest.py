@@ -1,0 +1,19 @@
+"""Suite-wide set-up: the checkout's human-motion FMU, built before collection (some modules read it at import).
+
+A run never builds the FMU (``twin.human_fmu.fmu_path`` only finds it); the suite builds it here, as ``make fmu``
+does, so that ``pytest`` on a fresh clone or after an edit of ``fmus/human_motion/`` tests the current sources.
+The build is a no-op when the sources are unchanged.
+"""
+
+from __future__ import annotations
+
+import sys
+
+
+def pytest_configure(config) -> None:  # noqa: ANN001 - pytest hook
+    from fmus import build
+
+    try:
+        build.build(quiet=True)
+    except build.BuildError as exc:  # the FMU tests then fail with fmu_path()'s reason
+        print(f"tests/conftest.py: cannot build the FMU: {exc}", file=sys.stderr)
