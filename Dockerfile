@@ -51,7 +51,9 @@ RUN --mount=type=secret,id=pip_cert \
 COPY . /src
 RUN cd /src && /opt/hrc-twin/bin/pip wheel -q --no-deps --no-build-isolation -w /wheels . \
     && /opt/hrc-twin/bin/pip install -q --no-deps /wheels/hrc_twin-*.whl \
-    && /opt/hrc-twin/bin/pip uninstall -q -y setuptools wheel
+    && /opt/hrc-twin/bin/pip uninstall -q -y setuptools wheel \
+    && /opt/hrc-twin/bin/python /src/docker/slim_venv.py "$(/opt/hrc-twin/bin/python -c \
+        'import sysconfig; print(sysconfig.get_paths()["purelib"])')" --keep-out /opt/rerun_cli
 
 FROM ${BASE_IMAGE} AS runtime
 ENV PATH=/opt/hrc-twin/bin:$PATH \
@@ -66,10 +68,19 @@ COPY --from=builder /opt/hrc-twin /opt/hrc-twin
 COPY --chown=twin:twin sweeps /app/sweeps
 WORKDIR /app
 USER twin
-RUN rerun analytics disable >/dev/null 2>&1; twin fmu path
+# Everything a run imports is there after the slimming, and the wheel's FMU is found.
+RUN python -c "import torch, pinocchio, mujoco, cv2, pyarrow.parquet, rerun, fmpy, can, ruckig" && twin fmu path
 VOLUME ["/app/logs"]
 ENTRYPOINT ["twin"]
 CMD ["run", "--scenario", "hdd", "--planner", "greedy-v1", "--quiet"]
+
+# The viewer image (compose service `viewer`): the runtime image plus the Rerun viewer binary.
+FROM runtime AS viewer
+USER root
+COPY --from=builder /opt/rerun_cli /opt/rerun_cli
+RUN ln -s /opt/rerun_cli "$(python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/rerun_cli"
+USER twin
+RUN rerun analytics disable >/dev/null 2>&1; rerun --version
 
 # The Ray image: the runtime image plus the `ray` extra (its packages only, under the same constraints).
 FROM runtime AS ray

@@ -31,8 +31,10 @@ $(TEST_STAMP): $(STAMP)
 	$(BIN)/pip install -q -c constraints.txt -e '.[dev,ray]'
 	touch $(TEST_STAMP)
 
+# PYTEST_ARGS: e.g. -m "not container" (.ci/run runs the container tests in a stage of their own).
+PYTEST_ARGS ?=
 test: setup $(TEST_STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 lint: setup
 	$(BIN)/ruff check twin planner drivers tests fmus

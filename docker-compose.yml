@@ -86,6 +86,10 @@ services:
 
   viewer:
     <<: *twin-image
+    image: "${IMAGE:-hrc-twin}:viewer"   # the runtime image plus the Rerun viewer binary
+    build:
+      context: .
+      target: viewer
     entrypoint: ["rerun"]
     command: ["--serve-web", "--web-viewer-port", "9090", "--port", "9876", "--bind", "0.0.0.0",
               "logs/${RUN:-compose}/run.rrd"]

@@ -27,10 +27,14 @@ missing=()
 for tool in podman runc mmdebstrap docker-compose; do
   command -v "$tool" >/dev/null 2>&1 || missing+=("$tool")
 done
+# Container names resolve on an internal compose network (the Ray worker finds ray-head) with netavark's DNS.
+for tool in netavark aardvark-dns; do
+  [ -x "/usr/lib/podman/$tool" ] || command -v "$tool" >/dev/null 2>&1 || missing+=("$tool")
+done
 if ((${#missing[@]})); then
   export DEBIAN_FRONTEND=noninteractive
   if ! { apt-get update -qq && apt-get install -y -qq --no-install-recommends podman runc mmdebstrap uidmap \
-      docker-compose >/dev/null; }; then
+      docker-compose netavark aardvark-dns >/dev/null; }; then
     echo "warning: apt-get could not install ${missing[*]}; the container tests will skip" >&2
     exit 0
   fi
@@ -60,7 +64,7 @@ if [ -z "${BASE_IMAGE:-}" ]; then
 fi
 echo "BASE_IMAGE=$BASE_IMAGE"
 
-step "images $IMAGE:latest and $IMAGE:ray"
+step "images $IMAGE:latest, :viewer and :ray"
 # pip inside the build: this machine's CA bundle (its pip goes through a TLS-inspecting proxy) as a build
 # secret, and its local wheel directory (the CPU wheel of torch 2.13.0) as a read-only build-time mount.
 build_args=(--network host --build-arg "BASE_IMAGE=$BASE_IMAGE")
@@ -75,10 +79,11 @@ fi
 b0=$(date +%s)
 podman build "${build_args[@]}" --target runtime -t "$IMAGE:latest" .
 b1=$(date +%s)
+podman build "${build_args[@]}" --target viewer -t "$IMAGE:viewer" .
 podman build "${build_args[@]}" --target ray -t "$IMAGE:ray" .
 b2=$(date +%s)
-podman images --filter "reference=$IMAGE" --format '{{.Repository}}:{{.Tag}} {{.Size}}'
-echo "build: $IMAGE:latest $((b1 - b0)) s, $IMAGE:ray $((b2 - b1)) s"
+podman images --filter "reference=$IMAGE"
+echo "build: $IMAGE:latest $((b1 - b0)) s, then :viewer and :ray $((b2 - b1)) s"
 
 if [ "${1:-}" = build ]; then
   exit 0

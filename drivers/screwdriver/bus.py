@@ -4,9 +4,11 @@ Bus kinds (python-can interfaces):
 
 - ``virtual``: in-process; every ``Bus`` on the same channel name sees the others' frames.
 - ``udp_multicast``: across processes and containers; ``channel`` is an IPv4 multicast group
-  (default ``239.74.163.2``, port 43113). The interface sets no multicast interface, so the
-  group must be routable (a private network namespace with a route on ``lo``, or a docker
-  network). Every sender receives its own frames back; driver and emulator drop their own ids.
+  (default ``239.74.163.2``, port 43113). python-can sets no multicast interface, so the group
+  must be routable (a private network namespace with a route on ``lo``, or a docker network
+  with a default route); on a network with no route for the group (a compose network with
+  ``internal: true``), :func:`open_bus` joins and sends on the first non-loopback interface
+  instead. Every sender receives its own frames back; driver and emulator drop their own ids.
 - ``socketcan``: a real ``can0`` or a ``vcan0``.
 
 Timestamps: the virtual bus stamps frames with wall time and udp_multicast with the receive
@@ -17,6 +19,10 @@ in-memory :class:`FrameRecord` list and the log writers get.
 
 from __future__ import annotations
 
+import errno
+import socket
+import struct
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -85,8 +91,78 @@ def open_bus(kind: str, channel: str | None = None, *, port: int = DEFAULT_UDP_P
         opts.setdefault("fd", False)
     try:
         return can.Bus(interface=kind, channel=channel, **opts)
+    except can.CanInitializationError as exc:
+        if kind != "udp_multicast" or not _no_route(exc):
+            raise BusConfigError(f"bus {kind}:{channel}: cannot open: {exc}") from exc
     except (can.CanError, OSError, ValueError, ImportError) as exc:
         raise BusConfigError(f"bus {kind}:{channel}: cannot open: {exc}") from exc
+    ifindex = _first_interface()
+    if ifindex is None:
+        raise BusConfigError(f"bus {kind}:{channel}: cannot open: no route for the group and no network interface")
+    try:
+        return _bus_on_interface(channel, ifindex, opts)
+    except (can.CanError, OSError) as exc:
+        raise BusConfigError(f"bus {kind}:{channel}: cannot open on interface {ifindex}: {exc}") from exc
+
+
+def _no_route(exc: BaseException) -> bool:
+    """python-can failed to join the group because no route leads to it (ENODEV)."""
+    while exc is not None:
+        if isinstance(exc, OSError) and exc.errno in (errno.ENODEV, errno.ENETUNREACH):
+            return True
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _first_interface() -> int | None:
+    """Index of the first network interface other than the loopback (a container's ``eth0``)."""
+    for index, name in socket.if_nameindex():
+        if name != "lo":
+            return index
+    return None
+
+
+_PATCH_LOCK = threading.Lock()
+
+
+def _bus_on_interface(channel: str, ifindex: int, opts: dict[str, Any]) -> can.BusABC:
+    """A udp_multicast bus whose socket joins the group and sends on interface ``ifindex`` (struct ip_mreqn),
+    which needs no route: python-can's own socket set-up, with the interface named."""
+    from can.interfaces.udp_multicast import bus as udp
+
+    base = udp.GeneralPurposeUdpMulticastBus
+
+    class OnInterface(base):  # type: ignore[misc, valid-type]
+        def _create_socket(self, address_family: socket.AddressFamily) -> socket.socket:
+            if address_family != socket.AF_INET:
+                return super()._create_socket(address_family)
+            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, struct.pack("@I", self.hop_limit))
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
+                try:
+                    sock.setsockopt(socket.SOL_SOCKET, udp.SO_TIMESTAMPNS, 1)
+                    self.timestamp_nanosecond = True
+                except OSError:
+                    self.timestamp_nanosecond = False
+                sock.bind(("", self.port))
+                mreqn = socket.inet_aton(self.group) + socket.inet_aton("0.0.0.0") + struct.pack("@i", ifindex)
+                sock.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP, mreqn)
+                sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, mreqn)
+                return sock
+            except OSError:
+                sock.close()
+                raise
+
+    with _PATCH_LOCK:
+        udp.GeneralPurposeUdpMulticastBus = OnInterface
+        try:
+            return can.Bus(interface="udp_multicast", channel=channel, **opts)
+        finally:
+            udp.GeneralPurposeUdpMulticastBus = base
+
+
 
 
 def to_message(rec: FrameRecord, channel: str = "sd0") -> can.Message:

@@ -1,0 +1,94 @@
+"""Slim the image's venv (Dockerfile, builder stage): what a run never reads goes before the runtime stage copies it.
+
+* example-robot-data's robots other than ``ur_description`` (the UR5 the twin loads, twin/cell/description.py);
+* C/C++ headers, static libraries, CMake files and the packages' own test suites (nothing compiles or tests in the
+  image), and the ``cmake`` package (fmpy's, for compiling FMUs from source);
+* symbols of shared libraries (``strip --strip-unneeded``: their dynamic symbols stay);
+* identical copies of a shared library beside each other (wheels cannot hold symlinks) become symlinks.
+
+``--keep-out DIR``: the Rerun viewer binary (``rerun_cli``) moves to DIR, for the viewer image only.
+
+Usage: ``python slim_venv.py SITE_PACKAGES [--keep-out DIR]``; prints the bytes before and after.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import shutil
+import subprocess
+from collections import defaultdict
+from pathlib import Path
+
+ROBOTS_KEPT = {"ur_description"}
+TEST_DIRS = {"tests", "test"}
+KEEP_TEST_DIRS = {"torch/testing"}  # imported by torch itself (not a test suite)
+
+
+def _size(root: Path) -> int:
+    return sum(p.lstat().st_size for p in root.rglob("*") if p.is_file() or p.is_symlink())
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    else:
+        p.unlink()
+
+
+def slim(site: Path, keep_out: Path | None) -> None:
+    if keep_out is not None:
+        keep_out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(site / "rerun_cli"), str(keep_out))
+    robots = site / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+    for robot in robots.iterdir():
+        if robot.name not in ROBOTS_KEPT:
+            _remove(robot)
+    subprocess.run([str(site.parents[2] / "bin" / "pip"), "uninstall", "-q", "-y", "cmake"], check=True)
+    doomed: list[Path] = []
+    for dirpath, dirnames, filenames in os.walk(site):
+        d = Path(dirpath)
+        rel = d.relative_to(site)
+        for name in list(dirnames):
+            sub = rel / name
+            if (name == "include" or (name in TEST_DIRS and str(sub) not in KEEP_TEST_DIRS)
+                    or sub.as_posix() in ("cmeel.prefix/share/cmake", "cmeel.prefix/share/doc",
+                                          "cmeel.prefix/lib/cmake", "cmeel.prefix/lib/pkgconfig")):
+                doomed.append(d / name)
+                dirnames.remove(name)
+        doomed += [d / f for f in filenames if f.endswith(".a")]
+        if rel.as_posix() == "torch/bin":
+            doomed += [d / f for f in filenames if f.startswith(("test_", "TCPStoreTest", "protoc"))]
+    for p in doomed:
+        _remove(p)
+    libs = [p for p in site.rglob("*") if p.is_file() and not p.is_symlink() and ".so" in p.name
+            and p.read_bytes()[:4] == b"\x7fELF"]
+    for p in libs:
+        subprocess.run(["strip", "--strip-unneeded", str(p)], check=False, capture_output=True)
+    by_dir: dict[tuple[Path, int], list[Path]] = defaultdict(list)
+    for p in libs:
+        by_dir[(p.parent, p.stat().st_size)].append(p)
+    for group in by_dir.values():
+        seen: dict[str, Path] = {}
+        for p in sorted(group, key=lambda q: (len(q.name), q.name), reverse=True):  # the longest name stays a file
+            digest = hashlib.sha256(p.read_bytes()).hexdigest()
+            if digest in seen:
+                p.unlink()
+                p.symlink_to(seen[digest].name)
+            else:
+                seen[digest] = p
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("site", type=Path)
+    ap.add_argument("--keep-out", type=Path, default=None)
+    args = ap.parse_args()
+    before = _size(args.site)
+    slim(args.site, args.keep_out)
+    print(f"slim_venv: {before / 1e6:.0f} MB -> {_size(args.site) / 1e6:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
