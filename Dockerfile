@@ -69,7 +69,7 @@ COPY --chown=twin:twin sweeps /app/sweeps
 WORKDIR /app
 USER twin
 # Everything a run imports is there after the slimming, and the wheel's FMU is found.
-RUN python -c "import torch, pinocchio, mujoco, cv2, pyarrow.parquet, rerun, fmpy, can, ruckig" && twin fmu path
+RUN python -c "import numpy, scipy.optimize, pandas, matplotlib, torch, pinocchio, mujoco, cv2, pyarrow.parquet, rerun, fmpy, can, ruckig, pymoo" && twin fmu path
 VOLUME ["/app/logs"]
 ENTRYPOINT ["twin"]
 CMD ["run", "--scenario", "hdd", "--planner", "greedy-v1", "--quiet"]
@@ -92,8 +92,10 @@ COPY constraints.txt /tmp/
 COPY --from=requirements /src/ray-requirements.txt /tmp/
 RUN --mount=type=secret,id=pip_cert \
     if [ -f /run/secrets/pip_cert ]; then export PIP_CERT=/run/secrets/pip_cert; fi \
+    && python -m ensurepip -q \
     && PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_DEFAULT_TIMEOUT=180 \
-       pip install -q -c /tmp/constraints.txt -r /tmp/ray-requirements.txt \
+       python -m pip install -q -c /tmp/constraints.txt -r /tmp/ray-requirements.txt \
+    && python -m pip uninstall -q -y pip \
     && rm /tmp/constraints.txt /tmp/ray-requirements.txt
 USER twin
 

@@ -55,8 +55,11 @@ if [ -z "${BASE_IMAGE:-}" ]; then
     BASE_IMAGE=$DEBIAN_BASE
     if ! podman image exists "$BASE_IMAGE"; then
       echo "no registry reachable: building $BASE_IMAGE with mmdebstrap"
-      mmdebstrap --quiet --variant=apt --include=python3,python3-venv,ca-certificates bookworm \
-        "$CI_CACHE/base.tar"
+      # No documentation, manual pages or translations: 50 MB of every image.
+      mmdebstrap --quiet --variant=apt --include=python3,python3-venv,ca-certificates \
+        --dpkgopt='path-exclude=/usr/share/doc/*' --dpkgopt='path-include=/usr/share/doc/*/copyright' \
+        --dpkgopt='path-exclude=/usr/share/man/*' --dpkgopt='path-exclude=/usr/share/locale/*' \
+        --dpkgopt='path-include=/usr/share/locale/locale.alias' bookworm "$CI_CACHE/base.tar"
       podman import -q "$CI_CACHE/base.tar" "$BASE_IMAGE" >/dev/null
       rm -f "$CI_CACHE/base.tar"
     fi

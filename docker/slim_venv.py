@@ -2,8 +2,14 @@
 
 * example-robot-data's robots other than ``ur_description`` (the UR5 the twin loads, twin/cell/description.py);
 * C/C++ headers, static libraries, CMake files and the packages' own test suites (nothing compiles or tests in the
-  image), and the ``cmake`` package (fmpy's, for compiling FMUs from source);
-* symbols of shared libraries (``strip --strip-unneeded``: their dynamic symbols stay);
+  image);
+* packages no command of the twin imports (checked over ``twin run`` with the cnn-v1 predictor and ``twin
+  experiment``): ``cmake`` (fmpy's, for compiling FMUs from source), PyOpenGL and the MuJoCo Studio web viewer
+  (MuJoCo rendering), sympy, mpmath and networkx (torch.compile and symbolic shapes), and pip (the Ray image
+  bootstraps its own); pyarrow's Flight RPC and S3 file system;
+* symbols of the largest shared libraries (``strip --strip-unneeded``: their dynamic symbols stay). Only those
+  listed in STRIPPED: a library that auditwheel vendored and patchelf rewrote (``numpy.libs/`` and the like)
+  no longer loads once stripped ("ELF load command address/offset not page-aligned");
 * identical copies of a shared library beside each other (wheels cannot hold symlinks) become symlinks.
 
 ``--keep-out DIR``: the Rerun viewer binary (``rerun_cli``) moves to DIR, for the viewer image only.
@@ -24,6 +30,14 @@ from pathlib import Path
 ROBOTS_KEPT = {"ur_description"}
 TEST_DIRS = {"tests", "test"}
 KEEP_TEST_DIRS = {"torch/testing"}  # imported by torch itself (not a test suite)
+UNUSED_PACKAGES = ("cmake", "PyOpenGL", "mujoco-studio-wasm", "sympy", "mpmath", "networkx")
+# Needed only by pyarrow.flight and pyarrow.fs.S3FileSystem (whose import pyarrow.fs guards).
+PYARROW_UNUSED = ("_flight.*", "_s3fs.*", "libarrow_flight.so*", "libarrow_python_flight.so*", "libarrow_s3.so*")
+# Built by their projects' own toolchains, not rewritten by patchelf: strip cannot corrupt them.
+STRIPPED = ("torch/lib/libtorch_cpu.so", "torch/lib/libtorch_python.so", "rerun_bindings/rerun_bindings.abi3.so",
+            "rerun_cli/rerun", "cmeel.prefix/lib/libeigenpy.so", "cmeel.prefix/lib/libcoal.so",
+            "cmeel.prefix/lib/libpinocchio_default.so",
+            "cmeel.prefix/lib/python3.11/site-packages/pinocchio/pinocchio_pywrap_default.cpython-311-x86_64-linux-gnu.so")
 
 
 def _size(root: Path) -> int:
@@ -38,6 +52,9 @@ def _remove(p: Path) -> None:
 
 
 def slim(site: Path, keep_out: Path | None) -> None:
+    for rel in STRIPPED:
+        if (site / rel).is_file():
+            subprocess.run(["strip", "--strip-unneeded", str(site / rel)], check=True)
     if keep_out is not None:
         keep_out.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(site / "rerun_cli"), str(keep_out))
@@ -45,7 +62,12 @@ def slim(site: Path, keep_out: Path | None) -> None:
     for robot in robots.iterdir():
         if robot.name not in ROBOTS_KEPT:
             _remove(robot)
-    subprocess.run([str(site.parents[2] / "bin" / "pip"), "uninstall", "-q", "-y", "cmake"], check=True)
+    pip = [str(site.parents[2] / "bin" / "python"), "-m", "pip"]
+    subprocess.run([*pip, "uninstall", "-q", "-y", *UNUSED_PACKAGES], check=True)
+    subprocess.run([*pip, "uninstall", "-q", "-y", "pip"], check=True)
+    for pattern in PYARROW_UNUSED:
+        for p in (site / "pyarrow").glob(pattern):
+            p.unlink()
     doomed: list[Path] = []
     for dirpath, dirnames, filenames in os.walk(site):
         d = Path(dirpath)
@@ -64,8 +86,6 @@ def slim(site: Path, keep_out: Path | None) -> None:
         _remove(p)
     libs = [p for p in site.rglob("*") if p.is_file() and not p.is_symlink() and ".so" in p.name
             and p.read_bytes()[:4] == b"\x7fELF"]
-    for p in libs:
-        subprocess.run(["strip", "--strip-unneeded", str(p)], check=False, capture_output=True)
     by_dir: dict[tuple[Path, int], list[Path]] = defaultdict(list)
     for p in libs:
         by_dir[(p.parent, p.stat().st_size)].append(p)
