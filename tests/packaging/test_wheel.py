@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-OWN = ("twin", "planner", "drivers", "benchmarks", "fmus")
+OWN = ("twin", "planner", "drivers", "hrc_errors", "benchmarks", "fmus")
 SKIP = (".git", ".venv", "logs", "build", "dist", "tests", "__pycache__", "*.egg-info", ".pytest_cache",
         ".ruff_cache", ".hypothesis")
 
