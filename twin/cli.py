@@ -155,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
 
     Any other exception is a bug and keeps its traceback.
     """
-    import click
+    # typer vendors its own click (typer._click) and raises its exceptions; plain click is not a dependency of
+    # the package (an install without the ray extra has none).
+    from typer._click.exceptions import ClickException
 
     try:
         rc = app(args=argv, standalone_mode=False)
@@ -167,10 +169,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
         return 130
-    except click.exceptions.Abort:
+    except typer.Abort:
         print("twin: aborted", file=sys.stderr)
         return 130
-    except click.ClickException as exc:  # the CLI library's usage errors (bad option, missing argument)
+    except ClickException as exc:  # the CLI library's usage errors (bad option, missing argument)
         msg = " ".join(exc.format_message().split())
         ctx = getattr(exc, "ctx", None)
         where = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""

@@ -66,7 +66,8 @@ def venv(wheel: Path, tmp_path_factory) -> Path:
     ours = Path(sysconfig.get_paths()["purelib"])
     for entry in ours.iterdir():
         name = entry.name
-        if name.startswith(("__editable__", "hrc_twin", "_hrc_twin", "pip")) or name.split(".")[0] in OWN:
+        # click: not a dependency (typer vendors its own); this venv has it for ray only.
+        if name.startswith(("__editable__", "hrc_twin", "_hrc_twin", "pip", "click")) or name.split(".")[0] in OWN:
             continue
         (site / name).symlink_to(entry)
     r = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "-q", "--no-deps",
@@ -92,6 +93,9 @@ def test_installed_twin_runs_outside_the_checkout(venv: Path, tmp_path: Path) ->
         assert Path(f).is_relative_to(venv), f"imported from {f}, not the installed wheel"
     r = subprocess.run([str(twin), "fmu", "path"], cwd=work, env=env, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+    bad = subprocess.run([str(twin), "run", "--no-such-option"], cwd=work, env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("twin: ") and len(bad.stderr.splitlines()) == 1, bad.stderr
     assert Path(r.stdout.strip()).is_relative_to(venv), "the wheel's own FMU, not a cache or a checkout's"
     r = subprocess.run([str(twin), "run", "-s", "toybox", "--no-rerun", "--quiet"], cwd=work, env=env,
                        capture_output=True, text=True, timeout=600)
