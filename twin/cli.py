@@ -171,10 +171,9 @@ def main(argv: list[str] | None = None) -> int:
 
     Any other exception is a bug and keeps its traceback.
     """
-    try:
-        from typer._click import ClickException  # typer's own copy of the CLI library
-    except ImportError:  # older typer: the click package itself
-        from click import ClickException
+    # typer vendors its own click (typer._click) and raises its exceptions; plain click is not a dependency of
+    # the package (an install without the ray extra has none).
+    from typer._click.exceptions import ClickException
 
     try:
         rc = app(args=argv, standalone_mode=False)

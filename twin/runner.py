@@ -72,6 +72,7 @@ def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=Fals
 def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, live=None, **kw) -> dict[str, Any]:
     """Run the twin into its run folder (see twin/runfolder.py for the contract)."""
     from twin.errors import fail
+    from twin.human_fmu import HumanFMUError
     from twin.orchestrator import EmulatorUnavailable, Twin, TwinError
     from twin.runfolder import DiskFull, RunFolder, safe_name, signals_held, sigterm_as_interrupt
 
@@ -90,7 +91,7 @@ def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, live=None
             raise
         except TwinError as exc:
             fail(f"{sc.path}: {exc}")
-        except PlanError as exc:
+        except (PlanError, HumanFMUError) as exc:  # HumanFMUError: no FMU (`twin fmu build` says how)
             fail(str(exc))
         server = _serve(twin, live, console) if live is not None else None
         try:

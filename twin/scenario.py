@@ -12,6 +12,7 @@ or ``run``); ``ScenarioError`` carries them all.
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import tomllib
 from dataclasses import dataclass, field, fields, replace
@@ -22,7 +23,8 @@ from hrc_errors import UserError
 from planner.domain import CONTACT_KINDS, CellSpec, Product, Task
 from planner.rules import robot_may_do
 
-SCENARIO_DIR = Path(__file__).parent / "scenarios"
+# Package data (importlib.resources): the same folder in a checkout, an editable install and a wheel.
+SCENARIO_DIR = Path(str(importlib.resources.files("twin") / "scenarios"))
 DIRECTIONS = ("x+", "x-", "y+", "y-", "z+", "z-")
 # Most tasks a product may have: the cell's MuJoCo model holds one body per task, and the planners'
 # rounds grow with the task count. 1 000 runs in `twin run`; 10 000 does not (MuJoCo's arena overflows).
