@@ -65,3 +65,9 @@ class PlannerBase:
 
     def observe(self, event: Event) -> None:
         return None
+
+
+def excluded_tasks(planner: object) -> frozenset[str]:
+    """Tasks a selective planner declares it leaves out (``excluded_tasks()``, 002), none for the others."""
+    fn = getattr(planner, "excluded_tasks", None)
+    return frozenset(fn()) if fn is not None else frozenset()

@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from planner import rules
-from planner.base import Planner
+from planner.base import Planner, excluded_tasks
 from planner.domain import (
     CellState,
     Failure,
@@ -141,6 +141,9 @@ def evaluate(
     max_rounds = max_rounds or 20 * len(product.tasks) + 20
     n_round = 0
 
+    def settled() -> bool:
+        return rules.nothing_left(product, remaining, done, excluded=excluded_tasks(planner), blocked_tasks=cap.tasks)
+
     def finish(worker: str) -> None:
         nonlocal last_human_task
         seg = current[worker]
@@ -167,7 +170,7 @@ def evaluate(
         for w in ("human", "robot"):
             if current[w] is not None and free_at[w] <= t + 1e-12:
                 finish(w)
-        if remaining and not any(current.values()) and _nothing_left(product, planner, remaining, done, cap):
+        if remaining and not any(current.values()) and settled():
             break
         if not remaining:
             if any(current.values()):
@@ -241,7 +244,7 @@ def evaluate(
     # 001 Sec. 3.2 constraint 1 from each dispatch (heading to the task) to the end of the work, as the twin
     # judges it; passes on the way are left to the twin's speed-and-separation monitor.
     violations.extend(rules.separation_breaches(product, [(s.task, s.worker, s.t0, s.t2) for s in segments]))
-    finished = (not remaining or _nothing_left(product, planner, remaining, done, cap)) \
+    finished = (not remaining or settled()) \
         and all(c is None for c in current.values())
     if finished and cap.tasks:
         finished, end_reason = False, "blocked"
@@ -266,14 +269,6 @@ def evaluate(
         end_reason=end_reason,
         blocked=sorted(rules.blocked_closure(product, cap.tasks, done)),
     )
-
-
-def _nothing_left(product: Product, planner: Planner, remaining: list[str], done: set[str],
-                  cap: rules.FailureCap) -> bool:
-    """:func:`planner.rules.nothing_left` with the selective planner's exclusions and the blocked tasks."""
-    fn = getattr(planner, "excluded_tasks", None)
-    return rules.nothing_left(product, remaining, done, excluded=fn() if fn is not None else (),
-                              blocked_tasks=cap.tasks)
 
 
 def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) -> np.ndarray:

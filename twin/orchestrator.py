@@ -45,6 +45,7 @@ from typing import Any
 import numpy as np
 
 from planner import rules
+from planner.base import excluded_tasks
 from planner.domain import (
     Assignment,
     CellState,
@@ -300,7 +301,9 @@ class Twin:
                 ahead = t - (time.perf_counter() - wall0)
                 if ahead > 0:
                     time.sleep(ahead)
-            if not any(self.active.values()) and self._nothing_left():
+            if not any(self.active.values()) and rules.nothing_left(
+                    product, self.remaining, self.done, excluded=excluded_tasks(self.planner) if self.remaining else (),
+                    blocked_tasks=self.cap.tasks):
                 self.makespan = t
                 return "blocked" if self.cap.tasks else "finished"
             if n >= max_steps:
@@ -314,13 +317,6 @@ class Twin:
             if progress is not None and n >= next_progress:
                 progress(n * h, estimate)
                 next_progress = n + int(round(1.0 / h))
-
-    def _nothing_left(self) -> bool:
-        """No task left that may still be done (planner.rules.nothing_left), as in the kinematic evaluator."""
-        fn = getattr(self.planner, "excluded_tasks", None)
-        return rules.nothing_left(self.product, self.remaining, self.done,
-                                  excluded=fn() if (fn is not None and self.remaining) else (),
-                                  blocked_tasks=self.cap.tasks)
 
     def _free_workers(self) -> list[str]:
         free = [w for w in ("human", "robot") if self.active[w] is None]
