@@ -137,6 +137,11 @@ def test_local_sweep_writes_bundles_table_and_plots(local_run) -> None:
     parquet = pd.read_parquet(folder / "results.parquet")
     assert list(csv["episode"]) == list(parquet["episode"]) == list(df["episode"])
     assert parquet["makespan_s"].tolist() == df["makespan_s"].tolist()
+    # The end reason of every episode, and their counts per planner.
+    assert set(csv["end_reason"]) == {"finished"}
+    reasons = pd.read_csv(folder / "end_reasons.csv")
+    assert reasons.to_dict("records") == [{"planner": "greedy-v1", "end_reason": "finished", "episodes": 4},
+                                          {"planner": "random-v1", "end_reason": "finished", "episodes": 4}]
     for _, row in df.iterrows():  # every number is the evaluator's, episode by episode
         res = run_planner(load(row["scenario"]).product, row["planner"], seed=int(row["seed"]),
                           config={"predictor": "none"})
