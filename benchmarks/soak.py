@@ -140,9 +140,13 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
         ev_rows = list(pool.map(_eval_job, ev_jobs, chunksize=4))
         ev_wall = time.perf_counter() - t0
+        ev_sum = summarise(ev_rows)
+        print(table(f"Evaluator: {a.products} generated products x {a.seeds} seeds ({ev_wall:.0f} s)", ev_sum),
+              flush=True)
+        if a.out:
+            a.out.write_text(json.dumps({"evaluator": ev_sum, "rows": {"evaluator": ev_rows}}, indent=1))
         tw_rows = list(pool.map(_twin_job, tw_jobs)) if tw_jobs else []
-    ev_sum, tw_sum = summarise(ev_rows), summarise(tw_rows) if tw_rows else {}
-    print(table(f"Evaluator: {a.products} generated products x {a.seeds} seeds ({ev_wall:.0f} s)", ev_sum))
+    tw_sum = summarise(tw_rows) if tw_rows else {}
     if tw_rows:
         print()
         print(table(f"Twin (--no-rerun): {a.twin_products} generated products, seed 0 "
