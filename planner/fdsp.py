@@ -94,7 +94,7 @@ from planner.domain import (
     TaskDone,
     TaskFailed,
 )
-from planner.rules import exclusive, unreachable
+from planner.rules import unreachable
 
 # 003 Table 1: removal relationship -> (contact, feasibility, confidence).
 TABLE1: dict[str, tuple[int, float, float]] = {
@@ -516,7 +516,10 @@ class FDSPPlanner(PlannerBase):
                 ok = self._robot_ok if w == "robot" else self._human_ok
                 for k in order:
                     i = int(rows[k])
-                    if i in taken or not ok(i) or any(exclusive(product.tasks[i], product.tasks[j]) for j in taken):
+                    if i in taken or not ok(i):
+                        continue
+                    # The rule book's admission: alternatives done, under way or taken now (002 Eq. 16), ...
+                    if not rules.may_start(product, state, w, product.tasks[i], taken=out):
                         continue
                     if not rules.clear_of(product, w, product.tasks[i], others):  # 001 Eq. (1)
                         continue

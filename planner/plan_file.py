@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from hrc_errors import UserError
+from planner import rules
 from planner.domain import Product, Worker
-from planner.rules import may_do
 
 FORMAT = "hrc-twin-plan/1"
 
@@ -117,14 +117,15 @@ def check(plan: Plan, product: Product, label: str = "plan") -> None:
         if tid in seen:
             raise PlanError(f"{label}: sequence[{i}].task: task {tid!r} appears twice")
         task = product.task(tid)
-        if not may_do(w, task, product.cell):
-            why = "hazardous for the human" if w == "human" else "not allowed for the cobot"
+        problem = rules.ability_problem(w, task, product.cell)  # the rule book's abilities and working range
+        if problem is not None:
+            why = "hazardous for the human" if w == "human" else f"not allowed for the cobot ({problem.value})"
             raise PlanError(f"{label}: sequence[{i}].worker: task {tid!r} is {why}")
-        clash = [o for o in seen if o in task.exclusive_with or tid in product.task(o).exclusive_with]
+        clash = [o for o in seen if rules.exclusive(task, product.task(o))]
         if clash:
             raise PlanError(f"{label}: sequence[{i}].task: task {tid!r} is exclusive with {clash[0]!r} (002 Eq. 8)")
-        missing = [a for a in task.after if a not in seen]
-        if missing or (task.after_any and not any(a in seen for a in task.after_any)):
+        if not rules.precedence_met(task, seen):
+            missing = [a for a in task.after if a not in seen]
             need = missing[0] if missing else " or ".join(task.after_any)
             raise PlanError(f"{label}: sequence[{i}].task: task {tid!r} comes before its predecessor {need} "
                             "(002 Eq. 9)")
