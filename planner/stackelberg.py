@@ -348,8 +348,9 @@ class StackelbergPlanner(PlannerBase):
         moving = state.t < ws.free_at - work - 1e-9
         table = HUMAN_STATE if worker == "human" else COBOT_STATE
         now = "mov" if moving else "dis"
-        return Action("continue", ws.task, ws.position, 0.0, table[(now, now)],
-                      rusted=bool(task and task.rusted))
+        # Where it works, as the rule book judges the separation (the twin reports the tool on its way there).
+        where = task.position if task is not None else ws.position
+        return Action("continue", ws.task, where, 0.0, table[(now, now)], rusted=bool(task and task.rusted))
 
     def _engaged(self, worker: str, state: CellState, pool: list[Task]) -> str | None:
         """An available task the free worker's tool already sits on (it is disassembling it)."""

@@ -88,7 +88,9 @@ def test_reachability_names_the_task_it_cannot_reach():
     product = load("hdd").product
     far = dataclasses.replace(product.tasks[3], position=(1.6, 0.0, 0.05))
     tasks = product.tasks[:3] + (far,) + product.tasks[4:]
-    lines = check_reachability(dataclasses.replace(product, tasks=tasks))
+    # Inside a (too generous) working range, so the rule book leaves it to the robot and IK must refuse it.
+    cell = dataclasses.replace(product.cell, working_range=(0.0, 2.0))
+    lines = check_reachability(dataclasses.replace(product, tasks=tasks, cell=cell))
     assert len(lines) == 1
     assert f"task {far.id} ({far.name})" in lines[0] and "unreachable" in lines[0]
 

@@ -19,6 +19,8 @@ from twin.runfolder import RunFolder, RunFolderError, safe_name
 ROOT = Path(__file__).resolve().parents[2]
 TWIN = str(Path(sys.executable).with_name("twin"))
 FAST = ["-s", "toybox", "--no-rerun", "-q", "--max-sim-time", "3"]
+# A FAST run stops at its time limit unfinished: the exit code says so (3), the folder is complete.
+UNFINISHED = 3
 
 
 def _twin(*args: str, timeout: float = 180, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
@@ -49,7 +51,7 @@ def _mcap_ok(path: Path) -> int:
 def good_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("rf") / "run"
     r = _twin("run", *FAST, "--out", str(out))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == UNFINISHED, r.stderr
     return out
 
 
@@ -75,7 +77,7 @@ def test_no_log_on_an_existing_folder(good_run, tmp_path) -> None:
     assert _digest(out) == before
     # --overwrite replaces the folder whole: nothing of the earlier run stays beside the new summary.
     r = _twin("run", *FAST, "--no-log", "--overwrite", "--out", str(out))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == UNFINISHED, r.stderr
     assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
     assert json.loads((out / "summary.json").read_text())["end_reason"].startswith("max_sim_time")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
@@ -94,7 +96,7 @@ def test_two_concurrent_runs_with_the_same_id(tmp_path) -> None:
         _one_line(second, f"twin: {out}: another run is writing this folder now")
     finally:
         _, err = first.communicate(timeout=180)
-    assert first.returncode == 0, err
+    assert first.returncode == UNFINISHED, err
     assert _mcap_ok(out / "run.mcap") > 0  # one writer: no trailing bytes of another run
 
 
@@ -114,7 +116,7 @@ def test_sigkill_of_a_rerun_leaves_the_earlier_run_intact(good_run, tmp_path) ->
     assert s["interrupted"] is False and _mcap_ok(out / "run.mcap") > 0
     # The next run of that folder takes the lock the killed one lost and clears its temporary sibling.
     r = _twin("run", *FAST, "--no-log", "--overwrite", "--out", str(out))
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == UNFINISHED, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
@@ -203,7 +205,7 @@ def test_product_name_cannot_escape_logs(tmp_path) -> None:
     work = tmp_path / "cwd"
     work.mkdir()
     r = _twin("run", "-s", str(tmp_path / "evil.toml"), "--no-log", "-q", "--max-sim-time", "1", cwd=work)
-    assert r.returncode == 0, r.stderr
+    assert r.returncode == UNFINISHED, r.stderr
     made = [p for p in tmp_path.rglob("summary.json")]
     assert made == [work / "logs" / "escaped-greedy-v1-s0" / "summary.json"], made
 
