@@ -26,6 +26,7 @@ class GreedyPlanner(PlannerBase):
     """
 
     id = "greedy-v1"
+    config_keys = ()
 
     def _allowed(self, worker: str, task: Task, state: CellState) -> bool:
         """Not a task this worker already failed when the other worker may do it instead (a failure the
@@ -75,6 +76,7 @@ class RandomPlanner(PlannerBase):
     """A uniformly random allowed task for each free worker (seeded by ``config['seed']``)."""
 
     id = "random-v1"
+    config_keys = ()
 
     def reset(self, product, config=None) -> None:
         super().reset(product, config)

@@ -84,6 +84,7 @@ import numpy as np
 from hrc_errors import UserError
 from planner import rules
 from planner.base import PlannerBase
+from planner.config_keys import Key
 from planner.domain import (
     CONTACT_KINDS,
     Assignment,
@@ -94,6 +95,7 @@ from planner.domain import (
     TaskDone,
     TaskFailed,
 )
+from planner.modules import module_allows
 from planner.rules import unreachable
 
 # 003 Table 1: removal relationship -> (contact, feasibility, confidence).
@@ -325,8 +327,13 @@ def load_state(path: str | Path, product: Product, model: FuzzyModel | None = No
         data = json.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise StateFileError(f"{p}: file: cannot read ({exc.strerror or exc})") from None
-    except json.JSONDecodeError as exc:
+    except UnicodeDecodeError as exc:
+        raise StateFileError(f"{p}: file: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                             f"{exc.start})") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise StateFileError(f"{p}: json: {exc}") from None
+    if not isinstance(data, dict):
+        raise StateFileError(f"{p}: expected a JSON object")
     return Learned.from_json(data, model, str(p))
 
 
@@ -334,6 +341,22 @@ class FDSPPlanner(PlannerBase):
     """Fuzzy self-evolving disassembly re-planner of 003; see the module docstring."""
 
     id = "fdsp-v1"
+    config_keys = (
+        Key("penalty_cost", "float", 0.1, 0.0, 1e6, "003 Table 4 penalty cost"),
+        Key("mc_samples", "int", 32, 1, 100_000, "Monte Carlo draws per decision (003 Eq. 6)"),
+        Key("pass_factor", "float", 0.9, 0.0, 1.0, "confidence factor on a pass (003 Sec. 4.5)"),
+        Key("u_floor", "float", 0.001, 0.0, 1.0, "lower bound of a non-zero confidence"),
+        Key("u_max", "float", 1.0, 1e-6, 1.0, "upper bound of a confidence (Table 1 scale: 1 = very uncertain)"),
+        Key("strict_layers", "bool", True, help="only the lowest layer of disassembly may be chosen"),
+        Key("layer_weight", "float", 1.0, 0.0, 1e6, "weight of the layer in the score (strict_layers = false)"),
+        Key("handover_after", "int", None, 0, 1_000_000, "hand a task to the human after N robot failures "
+            "(null/0: off)", nullable=True),
+        Key("handover_rate", "float", None, 0.0, 1.0, "hand over tasks whose learned failure rate exceeds this",
+            nullable=True),
+        Key("state_file", "str", None, help="JSON file of the learned state, read at reset, written after",
+            nullable=True),
+        Key("learn", "bool", True, help="the outer loop (003 Eq. 8-9) updates the learned state"),
+    )
 
     def __init__(self) -> None:
         super().__init__()
@@ -431,6 +454,9 @@ class FDSPPlanner(PlannerBase):
         assert m is not None
         free = m.allowed & (blocked == 0)
         ready = present & precedence_ready(done, m.after_mat, m.any_mat)
+        module_ok = getattr(self, "_module_ok", None)
+        if module_ok is not None:
+            ready = ready & module_ok
         cand = ready & free.any(axis=1)
         if not cand.any() and ready.any():
             # Interlocked description: fall back to precedence and the least-blocked direction.
@@ -438,7 +464,8 @@ class FDSPPlanner(PlannerBase):
             counts = np.where(m.allowed, blocked, 10 ** 6)
             free = free | (counts == counts.min(axis=1, keepdims=True))
         if self.cfg["strict_layers"] and cand.any():
-            cand = cand & (m.layer_of <= m.layer_of[present].min())
+            open_ = present if module_ok is None or not (present & module_ok).any() else present & module_ok
+            cand = cand & (m.layer_of <= m.layer_of[open_].min())
         return cand, free
 
     def _blocked(self, present: np.ndarray) -> np.ndarray:
@@ -498,6 +525,10 @@ class FDSPPlanner(PlannerBase):
         gone = self._gone(set(state.done) | set(state.in_progress))
         present = ~done_mask & ~gone
         self.present, self.done_mask = present, done_mask
+        self._module_ok = None
+        if product.cell.finish_modules:  # 000 Sec. V Case II, a rule of the cell (planner/modules.py)
+            taken = set(state.done) | set(state.in_progress)
+            self._module_ok = np.array([module_allows(t, product, taken) for t in product.tasks], dtype=bool)
         pool = np.array([i for i in (product.index(t) for t in state.remaining) if not gone[i]], dtype=int)
         rows, free = self._candidates(present, pool, done_mask)
         free_workers = state.free_workers()

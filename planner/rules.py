@@ -21,6 +21,9 @@ For a cell state, a worker and a task this module answers
   ``alternative``               an AND/OR alternative is done *or under way* (002 Eq. 16)
   ``precedence``                an AND predecessor (000 Eq. 7) or every OR predecessor
                                 (002 Eq. 9) is not done
+  ``module``                    another module is started and unfinished, in a cell that
+                                finishes one module at a time (000 Sec. V Case II;
+                                ``finish_modules``, :mod:`planner.modules`)
   ``sequential``                a second worker would work in a sequential cell (000 Sec. II-3)
   ============================  =====================================================
 
@@ -49,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from planner.domain import Assignment, CellSpec, CellState, Product, Task
+from planner.modules import module_allows
 
 
 class ViolationKind(StrEnum):
@@ -59,6 +63,7 @@ class ViolationKind(StrEnum):
     BLOCKED = "blocked"
     ALTERNATIVE = "alternative"
     PRECEDENCE = "precedence"
+    MODULE = "module"
     HAZARDOUS_TO_HUMAN = "hazardous_to_human"
     RUSTED_TO_ROBOT = "rusted_to_robot"
     ABILITY = "ability"
@@ -75,7 +80,7 @@ class ViolationKind(StrEnum):
 UNSAFE_KINDS = frozenset({ViolationKind.HAZARDOUS_TO_HUMAN, ViolationKind.RUSTED_TO_ROBOT})
 # Kinds of a planner that ignores the rule book; none of them may occur for a conforming planner.
 RULE_KINDS = frozenset({
-    ViolationKind.PRECEDENCE, ViolationKind.ALTERNATIVE, ViolationKind.ABILITY, ViolationKind.OUT_OF_RANGE,
+    ViolationKind.PRECEDENCE, ViolationKind.MODULE, ViolationKind.ALTERNATIVE, ViolationKind.ABILITY, ViolationKind.OUT_OF_RANGE,
     ViolationKind.HAZARDOUS_TO_HUMAN, ViolationKind.RUSTED_TO_ROBOT,
 })
 
@@ -156,11 +161,16 @@ def _close_over_dependents(product: Product, out: set[str], done: set[str]) -> f
 
 def available(product: Product, done: Iterable[str], remaining: Iterable[str],
               in_progress: Iterable[str] = ()) -> list[Task]:
-    """Tasks of ``remaining`` whose precedence is met (000 Eq. 7, 002 Eq. 9) and whose AND/OR alternatives
-    are neither done nor under way (002 Eq. 16)."""
+    """Tasks of ``remaining`` whose precedence is met (000 Eq. 7, 002 Eq. 9), whose AND/OR alternatives
+    are neither done nor under way (002 Eq. 16) and, in a cell with ``finish_modules``, whose module may
+    start (000 Sec. V Case II, :func:`planner.modules.module_allows` on the tasks done or under way)."""
     done = frozenset(done)
     gone = unreachable(product, done | frozenset(in_progress))
-    return [t for t in (product.task(tid) for tid in remaining) if t.id not in gone and precedence_met(t, done)]
+    out = [t for t in (product.task(tid) for tid in remaining) if t.id not in gone and precedence_met(t, done)]
+    if product.cell.finish_modules:
+        taken = done | frozenset(in_progress)
+        out = [t for t in out if module_allows(t, product, taken)]
+    return out
 
 
 def available_now(product: Product, state: CellState) -> list[Task]:
@@ -324,6 +334,10 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
     if not precedence_met(task, state.done):
         missing = [p for p in task.after if p not in state.done] or [" or ".join(task.after_any)]
         return v(ViolationKind.PRECEDENCE, "precedence: " + ", ".join(missing) + " not done (000 Eq. 7, 002 Eq. 9)")
+    if cell.finish_modules and not module_allows(
+            task, product, [*state.done, *state.in_progress, *(a.task for a in taken)]):
+        return v(ViolationKind.MODULE, f"another module is unfinished; {task.module!r} must wait "
+                                       "(000 Sec. V Case II)")
     if cell.mode == "sequential":
         other_busy = any(ws.busy for w, ws in state.workers.items() if w != worker)
         if other_busy or taken:

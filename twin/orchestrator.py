@@ -132,14 +132,32 @@ class Twin:
         pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
         self.planner.reset(self.product, pcfg)
         self.predictor = self._make_predictor()
-        self._build_components()
+        try:
+            self._build_components()
+        except BaseException:
+            self._release()  # an interrupt or refusal while building leaves no open bus or FMU behind
+            raise
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
+        # Human-on-the-loop (twin.live.Supervision): paces and pauses the loop, gates every decision.
+        self.supervisor = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
 
     # -- wiring -------------------------------------------------------------------------
+    def _release(self) -> None:
+        for name in ("bus", "emu_bus"):
+            bus = getattr(self, name, None)
+            if bus is not None:
+                try:
+                    bus.shutdown()
+                except Exception:  # noqa: BLE001 - best effort on the way out
+                    pass
+        human = getattr(self, "human", None)
+        if human is not None and hasattr(human, "terminate"):
+            human.terminate()
+
     def _build_components(self) -> None:
         from twin.cell.checks import check_reachability
         from twin.cell.kinematics import Kinematics
@@ -189,8 +207,6 @@ class Twin:
     def _await_emulator(self) -> None:
         """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
         if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
-            self.bus.shutdown()
-            self.human.terminate()
             raise EmulatorUnavailable(
                 f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
                 f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
@@ -308,7 +324,10 @@ class Twin:
                 return "blocked" if self.cap.tasks else "finished"
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
-            if self._need_round and self._free_workers() and self.remaining:
+            held = self.supervisor is not None and self.supervisor.tick(self, t)
+            if held:
+                self.override = 0.0  # paused by the supervisor: the robot holds, no round starts
+            if self._need_round and self._free_workers() and self.remaining and not held:
                 self._round(t)
             self._step(n)
             n += 1
@@ -376,10 +395,23 @@ class Twin:
             "cost": decision.cost, "latency_ms": latency_ms, "predicted_human": predicted,
         })
         self._emit(t, rec)
+        assignments, vetoed = self._supervisor_gate(assignments, state, t)
         for a in assignments:
             self._dispatch(a, t, predicted if a.worker == "human" else None, predicted_dir)
-        # Until something changes (a task ends) there is nothing new to decide.
-        self._need_round = False
+        # Until something changes (a task ends, a veto) there is nothing new to decide.
+        self._need_round = bool(vetoed)
+
+    def _supervisor_gate(self, assignments: list[Assignment], state: CellState,
+                         t: float) -> tuple[list[Assignment], list[Assignment]]:
+        """Pending decision -> supervisor -> (approved or reassigned, vetoed). A vetoed task stays in the pool
+        and the planner hears the veto through ``observe``, as a failure of that worker."""
+        if self.supervisor is None or not assignments:
+            return assignments, []
+        go, vetoed = self.supervisor.gate(self, assignments, state, t)
+        for a in vetoed:
+            self.failures.append(Failure(a.task, a.worker, "vetoed by the supervisor", t))  # type: ignore[arg-type]
+            self.planner.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))  # type: ignore[arg-type]
+        return go, vetoed
 
     def _violation(self, v: Violation, separation: float | None = None) -> None:
         """One typed violation into the summary and the event stream (planner.rules.Violation)."""
@@ -659,7 +691,10 @@ class Twin:
         if self.cfg.rerun:
             from twin.recorder.rerun_sink import RerunSink
 
-            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
+            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
+                                                 serve=getattr(self.supervisor, "rerun_serve", None),
+                                                 scenery=self.cell.static_boxes(),
+                                                 robot_base=self.product.cell.robot_base))
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
 
@@ -699,7 +734,9 @@ class Twin:
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
         return {
-            "scenario": {"name": self.scenario.name, "path": str(self.scenario.path),
+            # The file's name and content hash, never the machine's absolute path.
+            "scenario": {"name": self.scenario.name, "file": self.scenario.path.name,
+                         "sha256": _content_hash(self.scenario),
                          "toml": json.dumps(self.scenario.raw, sort_keys=True),
                          "cell": json.dumps(asdict(self.product.cell), sort_keys=True)},
             "config": {"run_id": self.run_id, **{k: json.dumps(v, sort_keys=True) for k, v in cfg.items()}},
@@ -741,7 +778,9 @@ class Twin:
                    "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
                    "blocked": sorted(rules.blocked_closure(self.product, self.cap.tasks, self.done))
                    if hasattr(self, "cap") else [],
-                   "deadlock": getattr(self, "deadlock", None)},
+                   "deadlock": getattr(self, "deadlock", None),
+                   **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {}),
+                   **(self.supervisor.finish(self) if self.supervisor is not None else {})},
         )
         from twin.runfolder import is_disk_full
 
@@ -782,6 +821,17 @@ class Twin:
                 self._write_summary(summary)
         self._summary = summary
         return summary
+
+
+def _content_hash(scenario: Scenario) -> str:
+    """SHA-256 of the scenario file's bytes (of its canonical JSON when it came from no file)."""
+    import hashlib
+
+    try:
+        data = Path(scenario.path).read_bytes()
+    except OSError:
+        data = json.dumps(scenario.raw, sort_keys=True).encode()
+    return hashlib.sha256(data).hexdigest()
 
 
 # Violations counted as unsafe assignments in the summary: a task given to a worker that may never do it.

@@ -29,9 +29,10 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
-                   params=None, bus="virtual", channel=None, external_emulator=False, emulator_timeout=10.0,
-                   logging=True, rerun=True, max_sim_time=1800.0, watchdog_s=30.0, failure_cap=3):
+def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=False, predictor=None, seed=None,
+                   mode=None, horizon=None, params=None, bus="virtual", channel=None, external_emulator=False,
+                   emulator_timeout=10.0, logging=True, rerun=True, max_sim_time=1800.0, watchdog_s=30.0,
+                   failure_cap=3):
     from twin import options
     from twin.errors import fail
     from twin.orchestrator import TwinConfig
@@ -45,11 +46,16 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
             fail(f"{plan}: plan: no such file")
         planner_id = "fixed-plan-v1"
         planner_config["plan"] = str(plan)
+        if allow_partial:
+            planner_config["allow_partial"] = True
+    elif allow_partial:
+        fail("--allow-partial: only with --plan")
     if horizon is not None:
         planner_config["horizon"] = horizon
+    from planner.config_keys import check_config
     from planner.registry import load_class
 
-    load_class(planner_id)  # unknown ids fail here with a clear line
+    check_config(planner_id, load_class(planner_id), dict(params or {}))  # unknown ids, keys, values: one line
     options.predictor(predictor or sc.run.predictor, "--predictor" if predictor else f"{sc.path}: run.predictor")
     cfg = TwinConfig(
         planner=planner_id, predictor=predictor or sc.run.predictor,
@@ -63,9 +69,10 @@ def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, se
     return sc, cfg
 
 
-def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> dict[str, Any]:
+def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, live=None, **kw) -> dict[str, Any]:
     """Run the twin into its run folder (see twin/runfolder.py for the contract)."""
     from twin.errors import fail
+    from twin.human_fmu import HumanFMUError
     from twin.orchestrator import EmulatorUnavailable, Twin, TwinError
     from twin.runfolder import DiskFull, RunFolder, safe_name, signals_held, sigterm_as_interrupt
 
@@ -84,8 +91,9 @@ def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> 
             raise
         except TwinError as exc:
             fail(f"{sc.path}: {exc}")
-        except PlanError as exc:
+        except (PlanError, HumanFMUError) as exc:  # HumanFMUError: no FMU (`twin fmu build` says how)
             fail(str(exc))
+        server = _serve(twin, live, console) if live is not None else None
         try:
             if quiet:
                 summary = twin.run()
@@ -105,13 +113,14 @@ def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> 
                 folder.commit()
             raise DiskFull(f"{out_dir}: {exc}") from None
         finally:
+            if server is not None:
+                server.stop()
             with signals_held():
                 if not folder.committed and any(folder.tmp.iterdir()):
                     folder.commit()  # finished, interrupted or failed: the summary says which
     print_summary(summary, out_dir)
     if summary["interrupted"]:
         import typer
-
 
         raise typer.Exit(130)  # the logs are closed and readable; the shell still learns it was cut short
     if not summary["finished"]:
@@ -125,6 +134,24 @@ def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, **kw) -> 
               f"({summary['tasks_done']} of {n} tasks done)", file=sys.stderr)
         raise typer.Exit(3)
     return summary
+
+
+def _serve(twin, live, console):
+    """``--live``: the Foxglove WebSocket server (and the Rerun gRPC server) for this run."""
+    from twin.errors import fail
+    from twin.live import start
+
+    try:
+        server = start(twin, live)
+    except Exception as exc:  # noqa: BLE001 - a taken port or a bad address is the user's input
+        fail(f"--bind {live.bind} --port {live.port}: cannot serve: {exc}")
+    console.print(f"live: ws://{live.bind}:{server.port} (Foxglove WebSocket; open it in Foxglove or Lichtblick)",
+                  highlight=False, soft_wrap=True)
+    if twin.supervisor.rerun_serve:
+        host, port = twin.supervisor.rerun_serve
+        console.print(f"live: rerun --connect rerun+http://{host}:{port}/proxy (Rerun viewer)", highlight=False,
+                      soft_wrap=True)
+    return server
 
 
 def print_summary(s: dict[str, Any], out_dir: Path) -> None:

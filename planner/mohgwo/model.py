@@ -160,6 +160,10 @@ class Model:
     selective: bool = False
     has_alternatives: bool = False
     complexity: tuple[float, ...] = field(default=(), repr=False)
+    # 000 Sec. V Case II (planner/modules.py): each open task's module when the cell finishes one module at a
+    # time (empty otherwise), and the modules already started by done tasks.
+    modules: tuple[str, ...] = ()
+    modules_started: frozenset[str] = frozenset()
 
     @property
     def m(self) -> int:
@@ -299,6 +303,9 @@ def build(product: Product, *, done: Iterable[str] = (), selective: bool = False
         selective=selective,
         has_alternatives=has_alt,
         complexity=tuple(cs),
+        modules=tuple(t.module for t in tasks) if cell.finish_modules else (),
+        modules_started=frozenset(by_id[d].module for d in done if d in by_id and by_id[d].module)
+        if cell.finish_modules else frozenset(),
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 import shlex
 import shutil
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import typer
 
-FOXGLOVE_LAYOUT = Path(__file__).resolve().parent.parent / "assets" / "foxglove_layout.json"
+FOXGLOVE_LAYOUT = Path(str(importlib.resources.files("twin") / "assets" / "foxglove_layout.json"))  # package data
 
 
 def _rerun_exe() -> str:
@@ -69,6 +70,15 @@ def register(app: typer.Typer) -> None:
         for k, v in terminal_summary(r):
             table.add_row(k, v)
         console.print(table)
+        if r.supervisor:
+            from twin.review.report import intervention_cells
+
+            sup = Table(title="supervisor interventions (simulated time)")
+            for col in ("#", "t [s]", "client", "action", "round", "task", "worker", "value", "outcome"):
+                sup.add_column(col, justify="right" if col in ("#", "t [s]", "round") else "left")
+            for x in r.supervisor:
+                sup.add_row(*intervention_cells(x), style=None if x["accepted"] else "yellow")
+            console.print(sup)
         if r.kpis.mismatches:
             console.print(f"[yellow]recomputed KPIs differ from the final record: {', '.join(r.kpis.mismatches)}"
                           "[/yellow]")
@@ -130,6 +140,8 @@ def register(app: typer.Typer) -> None:
     def view_cmd(
         run: Path = typer.Argument(..., help="Run folder (or its run.rrd / run.mcap)."),
         print_only: bool = typer.Option(False, "--print", help="Only print the commands, open nothing."),
+        bind: str = typer.Option("127.0.0.1", "--bind", help="Address the viewer's servers listen on (default "
+                                 "loopback only; 0.0.0.0 serves every interface)."),
     ) -> None:
         """Open the run's Rerun recording (or print how to, without a display)."""
         from twin.errors import fail
@@ -142,8 +154,14 @@ def register(app: typer.Typer) -> None:
         if not rrd.is_file():
             fail(f"{folder}: no run.rrd (was the run recorded with --no-rerun or --no-log?)"
                  + (f"; open {mcap} in Foxglove with {FOXGLOVE_LAYOUT}" if mcap.is_file() else ""))
+        import ipaddress
+
+        try:
+            ipaddress.ip_address(bind)
+        except ValueError:
+            fail(f"--bind: expected an IP address such as 127.0.0.1, got {bind!r}")
         exe = _rerun_exe()
-        cmd = [exe, str(rrd)]
+        cmd = [exe, "--bind", bind, str(rrd)]
         has_display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
         if has_display and not print_only:
             subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -153,7 +171,7 @@ def register(app: typer.Typer) -> None:
             print("no display (DISPLAY/WAYLAND_DISPLAY unset); open the recording with:")
         print(f"  {shlex.join(cmd)}")
         print("or serve it to a browser (then open http://localhost:9090):")
-        print(f"  {shlex.join([exe, '--serve-web', str(rrd)])}")
+        print(f"  {shlex.join([exe, '--serve-web', '--bind', bind, str(rrd)])}")
         if mcap.is_file():
             print(f"Foxglove: open {mcap} and import the layout {FOXGLOVE_LAYOUT}")
 
