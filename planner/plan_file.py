@@ -112,16 +112,20 @@ def read(source: str | Path | Mapping[str, Any], product: Product | None = None,
         if not allow_partial and (left := missing(plan, product)):
             shown = ", ".join(repr(t) for t in left[:5]) + (f" and {len(left) - 5} more" if len(left) > 5 else "")
             raise PlanError(f"{label}: sequence: covers {len(product.ids) - len(left)} of {len(product.ids)} tasks "
-                            f"of {product.name}; missing {shown} (a plan must do every task or choose between "
-                            "AND/OR alternatives, 002 Eq. 16; --allow-partial runs it anyway)")
+                            f"of {product.name}; missing {shown} (a plan must do every task, choose between "
+                            "AND/OR alternatives (002 Eq. 16) or list what it leaves out in \"excluded\"; "
+                            "--allow-partial runs it anyway)")
     return plan
 
 
 def missing(plan: Plan, product: Product) -> list[str]:
-    """Tasks the plan neither does nor rules out: every task is in the sequence or an alternative that the
-    sequence's choices exclude (002 Eq. 16, also what a task needing one of them becomes). Product order."""
+    """Tasks the plan neither does nor rules out, in product order. A task is covered when it is in the
+    sequence, an alternative that the sequence's choices exclude (002 Eq. 16, and what a task needing one of
+    them becomes), or listed in the plan's ``excluded`` (a selective plan, 002 Eq. 7, says what it leaves)."""
     done = set(plan.tasks)
-    out = done | unreachable(product, frozenset(done))
+    declared = plan.provenance.get("excluded", [])
+    declared = {str(t) for t in declared} if isinstance(declared, list) else set()
+    out = done | unreachable(product, frozenset(done)) | declared
     return [t for t in product.ids if t not in out]
 
 
