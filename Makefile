@@ -7,7 +7,7 @@ FMU := fmus/build/human_motion.fmu
 FMU_SRC := $(wildcard fmus/human_motion/*.c fmus/human_motion/*.h fmus/human_motion/*.xml)
 export XDG_CONFIG_HOME ?= $(CURDIR)/.venv/xdg
 
-.PHONY: setup run test lint bench fmu clean constraints fuzz
+.PHONY: setup run test lint bench soak fmu clean constraints fuzz
 
 setup: $(STAMP) $(if $(wildcard fmus/build.py),$(FMU))
 
@@ -31,8 +31,10 @@ $(TEST_STAMP): $(STAMP)
 	$(BIN)/pip install -q -c constraints.txt -e '.[dev,ray]'
 	touch $(TEST_STAMP)
 
+# PYTEST_ARGS: e.g. -m "not container" (.ci/run runs the container tests in a stage of their own).
+PYTEST_ARGS ?=
 test: setup $(TEST_STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 lint: setup
 	$(BIN)/ruff check twin planner drivers tests fmus
@@ -45,6 +47,11 @@ fuzz: setup
 
 bench: setup
 	$(BIN)/twin bench --all
+
+# Every planner on generated products, in the evaluator and the twin (long; not part of `make test`).
+SOAK_ARGS ?= --products 200 --seeds 2 --twin-products 30 -j 2
+soak: setup
+	$(BIN)/python benchmarks/soak.py $(SOAK_ARGS)
 
 constraints:
 	$(BIN)/pip freeze --exclude-editable | sed -e 's/^torch==.*/torch==2.13.0/' > constraints.txt

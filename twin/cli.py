@@ -86,7 +86,9 @@ def plan_cmd(
     failures: bool = typer.Option(False, "--failures/--no-failures",
                                   help="Draw robot failures from the scenario's chance_of_failure."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    pick: int | None = typer.Option(None, "--pick", help="Front-producing planners: follow plan K of the front."),
+    pick: str | None = typer.Option(None, "--pick",
+                                    help="Front-producing planners: plan K of the front, a plan by content "
+                                         "(e.g. 1R-2H-4R-10H-12H-13H), or a rule: expert (default), balanced."),
     prefer: str | None = typer.Option(None, "--prefer",
                                          help="Front-producing planners: pick by weights, e.g. profit=1,cost=1,time=1."),
     out: Path | None = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),
@@ -169,10 +171,9 @@ def main(argv: list[str] | None = None) -> int:
 
     Any other exception is a bug and keeps its traceback.
     """
-    try:
-        from typer._click import ClickException  # typer's own copy of the CLI library
-    except ImportError:  # older typer: the click package itself
-        from click import ClickException
+    # typer vendors its own click (typer._click) and raises its exceptions; plain click is not a dependency of
+    # the package (an install without the ray extra has none).
+    from typer._click.exceptions import ClickException
 
     try:
         rc = app(args=argv, standalone_mode=False)

@@ -139,6 +139,8 @@ class Twin:
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
+        # Human-on-the-loop (twin.live.Supervision): paces and pauses the loop, gates every decision.
+        self.supervisor = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
 
@@ -319,7 +321,10 @@ class Twin:
                 return "blocked" if self.cap.tasks else "finished"
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
-            if self._need_round and self._free_workers() and self.remaining:
+            held = self.supervisor is not None and self.supervisor.tick(self, t)
+            if held:
+                self.override = 0.0  # paused by the supervisor: the robot holds, no round starts
+            if self._need_round and self._free_workers() and self.remaining and not held:
                 self._round(t)
             self._step(n)
             n += 1
@@ -367,7 +372,7 @@ class Twin:
         decision = self.planner.decide(state)
         latency_ms = (time.perf_counter() - wall) * 1e3
         assignments, refused = rules.admit(self.product, state, decision.assignments, blocked=state.blocked)
-        for v in refused:
+        for v in refused + rules.separation_at_start(self.product, state, assignments):
             self._violation(v)
         self._last_refused = refused
         predicted = None
@@ -394,10 +399,23 @@ class Twin:
             "cost": decision.cost, "latency_ms": latency_ms, "predicted_human": predicted,
         })
         self._emit(t, rec)
+        assignments, vetoed = self._supervisor_gate(assignments, state, t)
         for a in assignments:
             self._dispatch(a, t, predicted if a.worker == "human" else None, predicted_dir)
-        # Until something changes (a task ends) there is nothing new to decide.
-        self._need_round = False
+        # Until something changes (a task ends, a veto) there is nothing new to decide.
+        self._need_round = bool(vetoed)
+
+    def _supervisor_gate(self, assignments: list[Assignment], state: CellState,
+                         t: float) -> tuple[list[Assignment], list[Assignment]]:
+        """Pending decision -> supervisor -> (approved or reassigned, vetoed). A vetoed task stays in the pool
+        and the planner hears the veto through ``observe``, as a failure of that worker."""
+        if self.supervisor is None or not assignments:
+            return assignments, []
+        go, vetoed = self.supervisor.gate(self, assignments, state, t)
+        for a in vetoed:
+            self.failures.append(Failure(a.task, a.worker, "vetoed by the supervisor", t))  # type: ignore[arg-type]
+            self.planner.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))  # type: ignore[arg-type]
+        return go, vetoed
 
     def _violation(self, v: Violation, separation: float | None = None) -> None:
         """One typed violation into the summary and the event stream (planner.rules.Violation)."""
@@ -592,7 +610,7 @@ class Twin:
             self.fail_count[tid] = self.fail_count.get(tid, 0) + 1
             self.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))  # type: ignore[arg-type]
             reason = str(detail.get("reason", outcome))
-            self._emit(t, ev.TaskFailed(tid, worker, a.start_s, reason, detail))
+            self._emit(t, ev.TaskFailedRecord(tid, worker, a.start_s, reason, detail))
             self.planner.observe(PlannerTaskFailed(tid, worker, t, reason))  # type: ignore[arg-type]
             pair_blocked, task_blocked = self.cap.failed(tid, worker)
             if task_blocked:
@@ -601,7 +619,7 @@ class Twin:
                 self.remaining.append(tid)
             if pair_blocked:
                 who = None if task_blocked else worker
-                self._emit(t, ev.TaskBlocked(tid, who, self.cap.cap, reason))
+                self._emit(t, ev.TaskBlockedRecord(tid, who, self.cap.cap, reason))
                 self.planner.observe(PlannerTaskBlocked(tid, who, t, self.cap.cap, reason))  # type: ignore[arg-type]
 
     def _standby_reached(self, t: float, hout) -> None:
@@ -677,7 +695,10 @@ class Twin:
         if self.cfg.rerun:
             from twin.recorder.rerun_sink import RerunSink
 
-            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
+            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
+                                                 serve=getattr(self.supervisor, "rerun_serve", None),
+                                                 scenery=self.cell.static_boxes(),
+                                                 robot_base=self.product.cell.robot_base))
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
 
@@ -762,7 +783,8 @@ class Twin:
                    "blocked": sorted(rules.blocked_closure(self.product, self.cap.tasks, self.done))
                    if hasattr(self, "cap") else [],
                    "deadlock": getattr(self, "deadlock", None),
-                   **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {})},
+                   **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {}),
+                   **(self.supervisor.finish(self) if self.supervisor is not None else {})},
         )
         from twin.runfolder import is_disk_full
 
