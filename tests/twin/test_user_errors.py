@@ -35,8 +35,13 @@ def one_line(capsys, argv: list[str], start: str = "twin: ", contains: str = "")
 
 
 def _toybox(tmp_path: Path, old: str = "", new: str = "", name: str = "t.toml") -> Path:
+    import re
+
     text = TOYBOX.read_text()
-    if old:
+    if old.startswith("re:"):
+        text, n = re.subn(old[3:], new, text, count=1, flags=re.M)
+        assert n == 1
+    elif old:
         assert old in text
         text = text.replace(old, new, 1)
     p = tmp_path / name
@@ -120,7 +125,7 @@ def test_task_count_limit(capsys, tmp_path, n: int) -> None:
     ("tau = 0.02", "tau = 0.02\nhand_speed = 1e-300", "cell.hand_speed: must be >= 1e-06"),
     ("tau = 0.02", "tau = 0.02\nhand_speed = 1e300", "cell.hand_speed: must be <= 10"),
     ("tau = 0.02", "tau = 0.02\nsr1 = 6.0", "cell.sr1: must be <= 5"),
-    ("human_start = [0.62, 0.08, 0.16]", "human_start = [0.62, 0.08, -1.0]", "cell.human_start: must lie in"),
+    (r"re:^human_start = .*$", "human_start = [0.62, 0.08, -1.0]", "cell.human_start: must lie in"),
     ('source = "000 Sec. II-1, Fig. 1, Fig. 11"', 'source = "x"\n[run]\nseed = -5', "run.seed: must be an integer in"),
     ('source = "000 Sec. II-1, Fig. 1, Fig. 11"', 'source = "x"\n[run]\nmacro_step = 1e-9',
      "run.macro_step: must be in [0.002, 0.1] s"),

@@ -17,7 +17,7 @@ def register(app: typer.Typer) -> None:
     @fmu_app.command("path")
     def path_cmd() -> None:
         """Print the FMU a run uses; exit 2 with the reason when there is none."""
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.human_fmu import HumanFMUError, fmu_path
 
         try:
@@ -28,7 +28,7 @@ def register(app: typer.Typer) -> None:
     @fmu_app.command("build")
     def build_cmd(force: bool = typer.Option(False, "--force", help="Rebuild even if up to date.")) -> None:
         """Compile the installed C sources into the per-user cache (needs gcc) and print its path."""
-        from twin.cli import fail
+        from twin.errors import fail
         from twin.human_fmu import HumanFMUError, build_user_fmu
 
         try:

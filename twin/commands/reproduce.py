@@ -15,8 +15,9 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(Path("logs") / "reproduce", "--out", help="Output folder (one sub-folder per paper)."),
     ) -> None:
         """Run each paper's cases; write report.md, report.html, report.json and pictures per paper."""
-        from twin.cli import console, fail
+        from twin.errors import fail
         from twin.reproduce import DIFFERS, NC, PAPERS, SAME, reproduce
+        from twin.show import console
 
         papers = list(PAPERS) if paper == "all" else [paper]
         if any(p not in PAPERS for p in papers):
