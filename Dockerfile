@@ -92,7 +92,7 @@ COPY constraints.txt /tmp/
 COPY --from=requirements /src/ray-requirements.txt /tmp/
 RUN --mount=type=secret,id=pip_cert \
     if [ -f /run/secrets/pip_cert ]; then export PIP_CERT=/run/secrets/pip_cert; fi \
-    && python -m ensurepip -q \
+    && python -m ensurepip >/dev/null \
     && PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_DEFAULT_TIMEOUT=180 \
        python -m pip install -q -c /tmp/constraints.txt -r /tmp/ray-requirements.txt \
     && python -m pip uninstall -q -y pip \
