@@ -60,6 +60,10 @@ ENV PATH=/opt/hrc-twin/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
     MPLBACKEND=Agg
+# pinocchio's libraries need the system's OpenMP runtime (libgomp1; python:3.11-slim has none).
+RUN if ! ldconfig -p | grep -q 'libgomp.so.1 '; then \
+        apt-get update && apt-get install -y --no-install-recommends libgomp1 && rm -rf /var/lib/apt/lists/*; \
+    fi
 # Never root at run time: the twin writes only its run folders under /app/logs (a volume) and its home.
 RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin twin \
     && mkdir -p /app/logs && chown -R twin:twin /app
@@ -68,8 +72,10 @@ COPY --from=builder /opt/hrc-twin /opt/hrc-twin
 COPY --chown=twin:twin sweeps /app/sweeps
 WORKDIR /app
 USER twin
-# Everything a run imports is there after the slimming, and the wheel's FMU is found.
-RUN python -c "import numpy, scipy.optimize, pandas, matplotlib, torch, pinocchio, mujoco, cv2, pyarrow.parquet, rerun, fmpy, can, ruckig, pymoo" && twin fmu path
+# Everything a run imports is there after the slimming, each in a fresh interpreter (a library one package
+# bundles must not hide one another lacks), and the wheel's FMU is found.
+RUN for m in pinocchio mujoco numpy scipy.optimize pandas matplotlib cv2 pyarrow.parquet rerun fmpy can ruckig \
+        pymoo torch; do python -c "import $m" || exit 1; done && twin fmu path
 VOLUME ["/app/logs"]
 ENTRYPOINT ["twin"]
 CMD ["run", "--scenario", "hdd", "--planner", "greedy-v1", "--quiet"]
