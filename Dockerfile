@@ -62,7 +62,8 @@ ENV PATH=/opt/hrc-twin/bin:$PATH \
     MPLBACKEND=Agg
 # pinocchio's libraries need the system's OpenMP runtime (libgomp1; python:3.11-slim has none).
 RUN if ! ldconfig -p | grep -q 'libgomp.so.1 '; then \
-        apt-get update && apt-get install -y --no-install-recommends libgomp1 && rm -rf /var/lib/apt/lists/*; \
+        apt-get update && apt-get install -y --no-install-recommends libgomp1 \
+        && apt-get clean && rm -rf /var/lib/apt/lists/* /var/cache/apt/*.bin; \
     fi
 # Never root at run time: the twin writes only its run folders under /app/logs (a volume) and its home.
 RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin twin \
