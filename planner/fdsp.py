@@ -84,7 +84,6 @@ import numpy as np
 from hrc_errors import UserError
 from planner import rules
 from planner.base import PlannerBase
-from planner.modules import module_allows
 from planner.domain import (
     CONTACT_KINDS,
     Assignment,
@@ -95,6 +94,7 @@ from planner.domain import (
     TaskDone,
     TaskFailed,
 )
+from planner.modules import module_allows
 from planner.rules import exclusive, unreachable
 
 # 003 Table 1: removal relationship -> (contact, feasibility, confidence).

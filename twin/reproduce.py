@@ -310,6 +310,14 @@ TABLE9 = [
 ]
 
 
+CASE1_REASON = (
+    "Table 5 fixes only three relations for case 1 (D_h-S2 < D_h-S1, D_c-S4 < D_h-S3, |S1 S4| = |S2 S3|) and "
+    "Table 7 needs, from one geometry, a Stackelberg process in which the cobot takes S3 then S4 beside the "
+    "human's S2 and S1, and a non-game process in which the cobot's S4 and S1 end inside the human's safety range "
+    "at S2 or S3: a search over geometries keeping the three relations (twin reproduce's 001 notes) found either "
+    "process with its outcome, never both at once; the shipped geometry keeps the Stackelberg one")
+
+
 def _until_failure(res) -> tuple[list[list[str]], bool]:
     """The process up to the first separation breach (the paper's "the task fails"), and whether one happened."""
     seps = [_vt(v) for v in res.violations if _kind(v) == "separation"]
@@ -348,13 +356,13 @@ def paper_001(out: Path, quick: bool) -> Report:
         _nc(rep, case, "Stackelberg: T, S", f"{st_t} s, {st_s}", f"{st.makespan_s:.1f} s, {st.safety_index:.2f}",
             geo, cmd_s, "001 Table 7")
         ng_steps, failed = _until_failure(ng)
+        not_found = CASE1_REASON if k == 1 else "the chosen case geometry does not give it"
         _seq_row(rep, case, "non-game: disassembly process" + (" (up to the failure)" if ng_fails else ""),
                  [_c(x) for x in ng_seq.split()], _cg(ng_steps), "the process of Table 7 ({...}: dispatched "
-                 "together, any order)", "the chosen case geometry does not give it", cmd_n, "001 Table 7",
-                 kind="grouped")
+                 "together, any order)", not_found, cmd_n, "001 Table 7", kind="grouped")
         _flag_row(rep, case, "non-game: the cobot enters the human's safety range, the task fails", ng_fails, failed,
                   "fails" if ng_fails else "no failure", "separation breached" if failed else "no breach",
-                  "as Table 7", "Table 7 has the opposite", cmd_n, "001 Table 7")
+                  "as Table 7", not_found if k == 1 else "Table 7 has the opposite", cmd_n, "001 Table 7")
         if ng_t is not None:
             _flag_row(rep, case, "non-game slower than Stackelberg", ng_t > st_t, ng.makespan_s > st.makespan_s,
                       f"{ng_t} s > {st_t} s", f"{ng.makespan_s:.1f} s vs {st.makespan_s:.1f} s",
@@ -379,7 +387,7 @@ def paper_001(out: Path, quick: bool) -> Report:
         _nc(rep, "Table 9 (cover16, Table 8 screws)", f"n.{n} weights: T, S", f"{t} s, {s}",
             f"{res.makespan_s:.1f} s, {res.safety_index:.3f}",
             "the paper gives neither the cobot's base nor the start of the hand and the tool relative to the "
-            "cover, and the weights act on utilities normalised over those distances", 
+            "cover, and the weights act on utilities normalised over those distances",
             "twin plan -s cover16 -p stackelberg-v1   # weights of Table 9 n." + str(n) + " via the planner config",
             "001 Table 9")
     # Tables 10-12: PSO-Pareto, budgets shortened in quick mode.
@@ -503,7 +511,7 @@ def paper_002(out: Path, quick: bool) -> Report:
         chosen = [s for s in front.members[k].label().split("-")]
         _seq_row(rep, case, f"default pick ({rule}), seed {seed}", paper_plan, chosen,
                  "the expert's benefit-cost trade-off f1 / f2 picks the paper's plan (planner/mohgwo/pick.py)",
-                 "the chosen values and ratings of control_box.toml do not make it the trade-off", 
+                 "the chosen values and ratings of control_box.toml do not make it the trade-off",
                  f"twin plan -s control_box -p mohgwo-v1 --seed {seed}", "002 Sec. IV")
         kp, _ = pick(objs, "-".join(paper_plan), plans=[m.sequence for m in front.members])
         if seed == 0:
