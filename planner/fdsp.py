@@ -84,6 +84,7 @@ import numpy as np
 from hrc_errors import UserError
 from planner import rules
 from planner.base import PlannerBase
+from planner.config_keys import Key
 from planner.domain import (
     CONTACT_KINDS,
     Assignment,
@@ -326,8 +327,13 @@ def load_state(path: str | Path, product: Product, model: FuzzyModel | None = No
         data = json.loads(p.read_text(encoding="utf-8"))
     except OSError as exc:
         raise StateFileError(f"{p}: file: cannot read ({exc.strerror or exc})") from None
-    except json.JSONDecodeError as exc:
+    except UnicodeDecodeError as exc:
+        raise StateFileError(f"{p}: file: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                             f"{exc.start})") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise StateFileError(f"{p}: json: {exc}") from None
+    if not isinstance(data, dict):
+        raise StateFileError(f"{p}: expected a JSON object")
     return Learned.from_json(data, model, str(p))
 
 
@@ -335,6 +341,22 @@ class FDSPPlanner(PlannerBase):
     """Fuzzy self-evolving disassembly re-planner of 003; see the module docstring."""
 
     id = "fdsp-v1"
+    config_keys = (
+        Key("penalty_cost", "float", 0.1, 0.0, 1e6, "003 Table 4 penalty cost"),
+        Key("mc_samples", "int", 32, 1, 100_000, "Monte Carlo draws per decision (003 Eq. 6)"),
+        Key("pass_factor", "float", 0.9, 0.0, 1.0, "confidence factor on a pass (003 Sec. 4.5)"),
+        Key("u_floor", "float", 0.001, 0.0, 1.0, "lower bound of a non-zero confidence"),
+        Key("u_max", "float", 1.0, 1e-6, 1.0, "upper bound of a confidence (Table 1 scale: 1 = very uncertain)"),
+        Key("strict_layers", "bool", True, help="only the lowest layer of disassembly may be chosen"),
+        Key("layer_weight", "float", 1.0, 0.0, 1e6, "weight of the layer in the score (strict_layers = false)"),
+        Key("handover_after", "int", None, 0, 1_000_000, "hand a task to the human after N robot failures "
+            "(null/0: off)", nullable=True),
+        Key("handover_rate", "float", None, 0.0, 1.0, "hand over tasks whose learned failure rate exceeds this",
+            nullable=True),
+        Key("state_file", "str", None, help="JSON file of the learned state, read at reset, written after",
+            nullable=True),
+        Key("learn", "bool", True, help="the outer loop (003 Eq. 8-9) updates the learned state"),
+    )
 
     def __init__(self) -> None:
         super().__init__()
