@@ -574,6 +574,7 @@ def paper_003(out: Path, quick: bool) -> Report:
                   "layered set, e.g. C4, alone in the last layer, leaves fifth in Table 4 before C3 and F1 of "
                   "earlier layers, so no single geometry and layer rule can be fitted to both tables.")
     conf_track = []
+    replan: dict[int, float] = {}
     for name, product, cof, paper_seq, cmd, cite, half_claim, top_first in cases:
         p = with_chance_of_failure(product, cof) if cof else product
         planner, records = evolve(p, episodes, 0, {})
@@ -617,9 +618,10 @@ def paper_003(out: Path, quick: bool) -> Report:
             conf_track.append(("F1 (1a), first direction", [r["confidence"][i][0] for r in records]))
         lat = [x for r in records for x in r["replan_ms"]]
         rep.notes.append(f"{name}: {len(product.tasks)} parts, re-plan {np.mean(lat):.3f} ms mean")
+        replan[len(product.tasks)] = float(np.mean(lat))
     # Table 10: re-plan time against part count.
     _nc(rep, "Table 10: re-planning time", "FDSPA time per re-plan", "19-184 ms (9 to 22 parts)",
-        "see the notes (ms per decision, this machine)",
+        ", ".join(f"{n} parts {ms:.2f} ms" for n, ms in sorted(replan.items())) + " (mean per decision)",
         "another machine (i7-7700, Windows) and another implementation; only the trend with part count compares",
         "twin evolve -s product_a|product_b|product_c --episodes 100", "003 Table 10")
     plt = _plt()
