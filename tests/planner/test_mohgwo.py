@@ -185,7 +185,9 @@ def test_pick_rules() -> None:
 def test_picked_plan_round_trips_and_executes(tmp_path) -> None:
     product = load("control_box").product
     front = solve(product, {"seed": 0, "selective": True})
-    k, rule = pick([m.objectives for m in front.members], prefer="profit=2,cost=1,time=1")
+    # The most profitable plan: with control_box's values it recovers every part its alternatives allow, so
+    # plan_file reads it without --allow-partial (a selective plan that leaves a part is refused there).
+    k, rule = pick([m.objectives for m in front.members], prefer="profit=1")
     m = front.members[k]
     data = plan_file.to_json(m.sequence, scenario="control_box", planner="mohgwo-v1", seed=0,
                              budget=front.budget_json(), pick={"rule": rule, "index": k}, excluded=m.excluded,
