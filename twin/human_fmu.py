@@ -116,6 +116,7 @@ class HumanOutputs(NamedTuple):
     standby_x: float
     standby_y: float
     standby_z: float
+    next_event_s: float
     state: int
     tasks_done: int
     standby_direction: int
@@ -135,8 +136,8 @@ class HumanOutputs(NamedTuple):
         return (self.standby_x, self.standby_y, self.standby_z)
 
 
-_REAL_OUTPUTS = HumanOutputs._fields[:8]
-_INTEGER_OUTPUTS = HumanOutputs._fields[8:]
+_REAL_OUTPUTS = HumanOutputs._fields[:9]
+_INTEGER_OUTPUTS = HumanOutputs._fields[9:]
 _N_REAL_OUT = ctypes.c_size_t(len(_REAL_OUTPUTS))
 _N_INT_OUT = ctypes.c_size_t(len(_INTEGER_OUTPUTS))
 _c_double = ctypes.c_double

@@ -20,10 +20,10 @@
 #include "model.h"
 
 /* Must equal the guid attribute in modelDescription.xml (fmus/build.py checks). */
-#define MODEL_GUID "{5b0d8f7e-3c1a-4e2b-9d64-7a1f0c2e9b31}"
+#define MODEL_GUID "{5b0d8f7e-3c1a-4e2b-9d64-7a1f0c2e9b32}"
 
 #define SNAPSHOT_MAGIC 0x55464D48u /* "HMFU" little-endian */
-#define SNAPSHOT_VERSION 1u
+#define SNAPSHOT_VERSION 2u
 
 typedef enum { MODE_INSTANTIATED = 0, MODE_INITIALIZATION = 1, MODE_STEP = 2, MODE_TERMINATED = 3 } Mode;
 
@@ -96,6 +96,7 @@ static const RealVar REALS[N_REAL_VR] = {
     RV(25, "standby_x", KIND_OUTPUT, standby[0], -HUGE_VAL, HUGE_VAL),
     RV(26, "standby_y", KIND_OUTPUT, standby[1], -HUGE_VAL, HUGE_VAL),
     RV(27, "standby_z", KIND_OUTPUT, standby[2], -HUGE_VAL, HUGE_VAL),
+    RV(28, "next_event_s", KIND_OUTPUT, next_event_s, -HUGE_VAL, HUGE_VAL),
     RV(40, "hand_speed", KIND_PARAMETER, hand_speed, 1e-6, 10.0),
     RV(41, "x0", KIND_PARAMETER, x0, -RANGE_POS, RANGE_POS),
     RV(42, "y0", KIND_PARAMETER, y0, -RANGE_POS, RANGE_POS),

@@ -107,6 +107,15 @@ static void update_outputs(Model *m) {
     /* 001 Sec. 3.1.2: SR2 only while both hands work on a rusted screw. */
     m->safety_range = (m->phase == PHASE_WORK && m->task_rusted) ? m->sr2 : m->sr1;
     m->hand_speed_now = sqrt(m->vel[0] * m->vel[0] + m->vel[1] * m->vel[1] + m->vel[2] * m->vel[2]);
+    /* The instant the current phase ends without a new command: a master may take one long step up to
+     * it (the model is exact whatever the step size) and land on it. */
+    if (m->phase == PHASE_REACH || m->phase == PHASE_DRIFT || m->phase == PHASE_RETREAT) {
+        m->next_event_s = m->move_t0 + m->move_T;
+    } else if (m->phase == PHASE_WORK) {
+        m->next_event_s = m->work_end;
+    } else {
+        m->next_event_s = NO_EVENT_S;
+    }
 }
 
 void model_initialize(Model *m, double start_time) {

@@ -13,6 +13,9 @@
 #include "prng.h"
 
 /* Activity of the hand; the FMI output `state` is derived from it. */
+/* next_event_s while the hand rests until a new command: no phase change is pending. */
+#define NO_EVENT_S 1e30
+
 typedef enum {
     PHASE_IDLE = 0,    /* resting at a stand-by point            -> state 0 */
     PHASE_REACH = 1,   /* min-jerk move to the task              -> state 1 */
@@ -56,6 +59,7 @@ typedef struct {
     double hand_speed_now;
     double safety_range;
     double standby[3];
+    double next_event_s;           /* s, absolute time of the next phase change (NO_EVENT_S: none) */
     int32_t state;
     int32_t tasks_done;
     int32_t standby_direction;

@@ -2,9 +2,9 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="human_motion"
-  guid="{5b0d8f7e-3c1a-4e2b-9d64-7a1f0c2e9b31}"
+  guid="{5b0d8f7e-3c1a-4e2b-9d64-7a1f0c2e9b32}"
   description="Hand of a human operator in a collaborative disassembly cell: minimum-jerk reaches, seeded work durations, stand-by moves after 000 Sec. III-A, safety ranges after 001 Eq. (1)"
-  version="1.0.0"
+  version="1.1.0"
   generationTool="hrc-twin fmus/build.py"
   variableNamingConvention="flat"
   numberOfEventIndicators="0">
@@ -93,6 +93,8 @@
     <!-- 45 --><ScalarVariable name="ws_z_min" valueReference="58" causality="parameter" variability="fixed" initial="exact" description="workspace box, lower z (>= 0: the table top)"><Real unit="m" min="0" max="10" start="0.0"/></ScalarVariable>
     <!-- 46 --><ScalarVariable name="ws_z_max" valueReference="59" causality="parameter" variability="fixed" initial="exact" description="workspace box, upper z"><Real unit="m" min="0" max="10" start="1.0"/></ScalarVariable>
     <!-- 47 --><ScalarVariable name="seed" valueReference="120" causality="parameter" variability="fixed" initial="exact" description="seed of the instance's own random stream (splitmix64 + xoshiro256**)"><Integer start="1"/></ScalarVariable>
+    <!-- outputs added later (indices after the parameters keep the ones above) -->
+    <!-- 48 --><ScalarVariable name="next_event_s" valueReference="28" causality="output" variability="discrete" initial="calculated" description="absolute time of the next phase change without a new command (end of the reach, of the work, of the drift to stand-by); 1e30 while the hand rests until a new command"><Real unit="s"/></ScalarVariable>
   </ModelVariables>
 
   <ModelStructure>
@@ -112,6 +114,7 @@
       <Unknown index="24" dependencies=""/>
       <Unknown index="25" dependencies=""/>
       <Unknown index="26" dependencies=""/>
+      <Unknown index="48" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="12"/>
@@ -129,6 +132,7 @@
       <Unknown index="24"/>
       <Unknown index="25"/>
       <Unknown index="26"/>
+      <Unknown index="48"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>
