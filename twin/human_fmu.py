@@ -232,6 +232,7 @@ class HumanFMU:
         self._initialized = False
         self._states: list[fmi2FMUstate] = []
         self._input_cache: dict[tuple[str, ...], tuple[Any, ...]] = {}
+        self.input_version = 0
         md = _model_description(str(self.path), self.path.stat().st_mtime_ns)
         self.model_description = md
         self._vr: dict[str, int] = {v.name: v.valueReference for v in md.modelVariables}
@@ -383,6 +384,7 @@ class HumanFMU:
         Names are those of ``modelDescription.xml`` (``target_x``, ``command``, ...);
         ``target=(x, y, z)``, ``robot=(x, y, z)`` and ``hint=(x, y)`` are shorthands.
         """
+        self.input_version += 1  # a master that steps lazily learns that an input changed
         key = tuple(named)
         entry = self._input_cache.get(key)
         if entry is None:

@@ -43,6 +43,15 @@ class RunMetrics:
                 self.idle_steps[w] += 1
         self.hand_path += hand_moved
 
+    def step_many(self, k: int, separation: float, safety_range: float, idle: dict[str, bool]) -> None:
+        """``k`` macro steps of a cell where nothing moves (the event-driven master's skipped steps)."""
+        self.steps += k
+        self.sr_over_d_sum += k * (safety_range / max(separation, 1e-3))
+        self.min_separation = min(self.min_separation, separation)
+        for w, is_idle in idle.items():
+            if is_idle:
+                self.idle_steps[w] += k
+
     def summary(self, *, makespan: float, protective_stops: int, time_in_stop_s: float, wall_s: float,
                 interrupted: bool, finished: bool, reason: str, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         sim_t = self.steps * self.h

@@ -85,6 +85,8 @@ class TwinConfig:
     realtime: bool | None = None
     handover_after: int | None = None  # hand a task the robot keeps failing to the human
     ssm: SSMConfig = field(default_factory=SSMConfig)
+    # Step every component every macro step (the reference the event-driven master is checked against).
+    lockstep: bool = False
 
 
 class TwinError(Exception):
@@ -228,11 +230,20 @@ class Twin:
         self._tasks_done_seen = 0
         self._need_round = True
         self._aside_for: str | None = None
+        self._robot_result = None
+        lockstep = self.cfg.lockstep
         max_steps = int(round(self.cfg.max_sim_time / h))
         self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
                                       self.cfg.seed, h, product.cell.mode))
         hout = self.human.outputs()
+        self._hout = hout
         self.hand = (hout.hand_x, hout.hand_y, hout.hand_z)
+        self._fmu_t = 0.0  # where the FMU's clock stands (behind t while the hand rests unstepped)
+        self._inputs_seen = -1  # FMU inputs changed since its last step: it must be stepped
+        self._tx_seen = self.driver.tx_count if hasattr(self.driver, "tx_count") else -1
+        self._status = None  # the safety monitor's last answer
+        self._frame_dirty = True  # something the frames show changed since the last frame
+        self._human_logged = None  # the FMU outputs last written to /human
         estimate = self._estimate_s
         next_progress = 0
         n = 0
@@ -251,12 +262,130 @@ class Twin:
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
             if self._need_round and self._free_workers() and self.remaining:
+                self._human_sync(n)  # the FMU reaches t with its old inputs before a decision changes them
                 self._round(t)
-            self._step(n)
-            n += 1
+            k = 0 if lockstep else self._quiet_steps(n, max_steps)
+            if k:
+                self._skip(n, k)
+                n += k
+            else:
+                self._step(n)
+                n += 1
             if progress is not None and n >= next_progress:
                 progress(n * h, estimate)
                 next_progress = n + int(round(1.0 / h))
+
+    # -- event-driven stepping ---------------------------------------------------------
+    def _event_step(self, t_event: float, n: int) -> int:
+        """The first macro step (from ``n`` on) whose end reaches ``t_event``: a lower bound by 1e-6 of a
+        step, so rounding can only make the master look one step early, never step past the event."""
+        if not math.isfinite(t_event) or t_event > 1e29:
+            return 1 << 62
+        return max(n, int(math.ceil(t_event / self.h - 1e-6)) - 1)
+
+    def _human_quiet(self) -> bool:
+        """The hand rests (working or standing by) and no input changed since the FMU's last step."""
+        hout = self._hout
+        return (hout.hand_speed_now == 0.0 and hout.state in (0, 2)
+                and self.human.input_version == self._inputs_seen)
+
+    def _quiet_steps(self, n: int, max_steps: int) -> int:
+        """How many macro steps from ``n`` on change nothing but clocks: the hand rests, the arm holds its
+        pose, no task ends and no decision is due. The master skips them in one go and lands on the step
+        of the earliest event, so decisions happen at the same simulated times as in lock-step."""
+        if self.emulator is None or self._robot_result is not None or not self._human_quiet():
+            return 0
+        if self._needs_aside():
+            return 0
+        until = self.executor.quiescent_until(self.override)
+        if until is None:
+            return 0
+        end = min(self._event_step(until, n), self._event_step(self._hout.next_event_s, n), max_steps)
+        return max(0, end - n)
+
+    def _skip(self, n: int, k: int) -> None:
+        """Macro steps ``n .. n + k - 1`` in one go: the monitor and the KPIs see k steps of an unchanged
+        cell, the CAN link exchanges the frames due meanwhile, the recorder writes one frame if the last
+        change is not on record yet."""
+        h = self.h
+        t1 = _clock(n + 1, h)
+        hout = self._hout
+        tcp = self.cell.tcp_position()
+        v_r = float(self.follower.tcp_speed()) if self.executor.status.busy else 0.0
+        sep = float(math.dist(self.hand, tuple(tcp)))
+        status = self._safety(t1, sep, hout, v_r)
+        if k > 1 and status.stopped:
+            self.monitor.time_in_stop_steps += k - 1
+        idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
+        self.metrics.step_many(k, sep, hout.safety_range, idle)
+        frames = self._can_due_between(n, n + k)
+        if self.recorder is not None:
+            for f in frames:
+                self.recorder.can(f)
+            fe = self.cfg.frame_every
+            first = ((n + 1 + fe - 1) // fe) * fe  # first frame step in (n, n + k]
+            if self._frame_dirty and first <= n + k:
+                self._record_frame(_clock(first, h), hout, tcp, v_r, status)
+                self._frame_dirty = False
+            he = self.cfg.human_every
+            first = ((n + 1 + he - 1) // he) * he
+            if first <= n + k and hout != self._human_logged:
+                self.recorder.human(_clock(first, h), self.human.outputs_dict(hout))
+                self._human_logged = hout
+
+    def _can_due_between(self, n: int, n_end: int) -> list[ev.CanFrame]:
+        """Exchange CAN frames at the ends of steps ``n .. n_end - 1`` where the device has a frame due
+        (its idle status and heartbeat), as lock-step would at every step end."""
+        from drivers.screwdriver.emulator import TICK_S
+
+        em = self.emulator
+        h = self.h
+        frames: list[ev.CanFrame] = []
+        for _ in range(10000):
+            d = em.next_due_tick()
+            m = max(n + 1, int(math.ceil(d * TICK_S / h - 1e-6)))
+            while int(_clock(m, h) / TICK_S + 1e-6) < d:
+                m += 1
+            if m > n_end:
+                break
+            frames += self._can_exchange(_clock(m, h))
+        return frames
+
+    def _human_sync(self, n: int) -> None:
+        """Bring the FMU to ``t_n`` with the inputs it has (one long step over a resting hand)."""
+        t = _clock(n, self.h)
+        if self._fmu_t < t:
+            tcp0 = self.cell.tcp_position()
+            self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
+            self.human.do_step(self._fmu_t, t - self._fmu_t)
+            self._fmu_t = t
+
+    def _human_step(self, n: int):
+        """The FMU over step ``n``, seeing the tool where it is at ``t``; a resting hand whose phase does
+        not end in this step is not stepped (the FMU is exact whatever the step size, fmus/README.md)."""
+        if (not self.cfg.lockstep and self._human_quiet()
+                and n < self._event_step(self._hout.next_event_s, n)):
+            return self._hout
+        self._human_sync(n)
+        h = self.h
+        t = _clock(n, h)
+        tcp0 = self.cell.tcp_position()
+        self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
+        self.human.do_step(t, h)
+        self._fmu_t = _clock(n + 1, h)
+        self._inputs_seen = self.human.input_version
+        self._hout = self.human.outputs()
+        return self._hout
+
+    def _can_due(self, t: float) -> bool:
+        """Lock-step exchanges every step; otherwise only when the driver has a job or sent a frame, or the
+        device has a frame due at ``t`` (an emulator in another process is always polled)."""
+        if self.cfg.lockstep or self.emulator is None:
+            return True
+        from drivers.screwdriver.emulator import TICK_S
+
+        return (self.driver.exchange_due(self._tx_seen)
+                or self.emulator.next_due_tick() <= int(t / TICK_S + 1e-6))
 
     def _nothing_left(self) -> bool:
         """No task left that may still be done: AND/OR alternatives ruled out (002 Eq. 16) or excluded
@@ -378,33 +507,21 @@ class Twin:
     # -- one macro step -----------------------------------------------------------------
     def _step(self, n: int) -> None:
         h = self.h
-        t = _clock(n, h)
         t1 = _clock(n + 1, h)
-        tcp0 = self.cell.tcp_position()
         # 2. human, seeing the tool where it is at t (one step old at t + h).
-        self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
-        self.human.do_step(t, h)
-        hout = self.human.outputs()
+        hout = self._human_step(n)
         hand = (hout.hand_x, hout.hand_y, hout.hand_z)
         moved = math.dist(hand, self.hand)
         self.hand = hand
         self.cell.set_hand(np.asarray(hand), hout.safety_range)
         # 3.-4. robot substeps with last step's override, then the CAN exchange at t + h.
         robot_outcome = self._robot_advance(n, self.override)
-        new_frames = self._can_exchange(t1)
+        new_frames = self._can_exchange(t1) if self._can_due(t1) else []
         tcp = self.cell.tcp_position()
         v_r = float(self.follower.tcp_speed()) if self.executor.status.busy else 0.0
         # 5. safety
         sep = float(math.dist(hand, tuple(tcp)))
-        status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
-                                    robot_active=self.active["robot"] is not None)
-        self.override = status.override
-        if status.stop_started or status.stop_ended:
-            self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
-        for v in status.violations:
-            self.metrics.violations.append({"kind": "ssm", "t_s": round(t1, 6), "task": None, "worker": "robot",
-                                            "detail": v})
-            self._emit(t1, ev.SafetyViolation("ssm", v, sep))
+        status = self._safety(t1, sep, hout, v_r)
         idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
         self.metrics.step(sep, hout.safety_range, idle, moved)
         self._clear_the_way(hout)
@@ -422,18 +539,48 @@ class Twin:
             outcome, detail = robot_outcome
             self._end_task("robot", t1, outcome, detail)
         # 7. record
+        self._frame_dirty = True
         if self.recorder is not None:
             for f in new_frames:
                 self.recorder.can(f)
             if (n + 1) % self.cfg.frame_every == 0:
-                self.recorder.frame(self._frame(t1, hout, tcp, v_r, status))
-                self.recorder.kpi(t1, {"separation_m": sep, "protective_distance_m": status.protective_distance,
-                                       "stop_distance_m": status.stop_distance,
-                                       "safety_range_m": hout.safety_range, "speed_override": status.override,
-                                       "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
-                                       "stopped": status.stopped})
-            if (n + 1) % self.cfg.human_every == 0:
+                self._record_frame(t1, hout, tcp, v_r, status)
+                self._frame_dirty = False
+            if (n + 1) % self.cfg.human_every == 0 and (self.cfg.lockstep or hout != self._human_logged):
                 self.recorder.human(t1, self.human.outputs_dict(hout))
+                self._human_logged = hout
+
+    def _safety(self, t1: float, sep: float, hout, v_r: float):
+        status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
+                                    robot_active=self.active["robot"] is not None)
+        self.override = status.override
+        self._status = status
+        if status.stop_started or status.stop_ended:
+            self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
+        for v in status.violations:
+            self.metrics.violations.append({"kind": "ssm", "t_s": round(t1, 6), "task": None, "worker": "robot",
+                                            "detail": v})
+            self._emit(t1, ev.SafetyViolation("ssm", v, sep))
+        return status
+
+    def _record_frame(self, t1: float, hout, tcp, v_r: float, status) -> None:
+        self.recorder.frame(self._frame(t1, hout, tcp, v_r, status))
+        self.recorder.kpi(t1, {"separation_m": status.separation, "protective_distance_m": status.protective_distance,
+                               "stop_distance_m": status.stop_distance,
+                               "safety_range_m": hout.safety_range, "speed_override": status.override,
+                               "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
+                               "stopped": status.stopped})
+
+    def _needs_aside(self) -> bool:
+        """An idle operator stands where the robot must work (see ``_clear_the_way``)."""
+        a = self.active["robot"]
+        if a is None or self.active["human"] is not None or self._aside_for == a.task.id:
+            return False
+        return math.dist(self.hand, a.task.position) < self._clear_distance()
+
+    def _clear_distance(self) -> float:
+        c = self.monitor.config
+        return self.product.cell.sr2 + c.uncertainty + c.resume_margin + c.slow_band / 2
 
     def _clear_the_way(self, hout) -> None:
         """An idle operator standing where the robot must work steps aside (FMU command 3).
@@ -444,14 +591,11 @@ class Twin:
         steps radially away from the robot's task point until the robot can pass
         at full speed: the larger safety range plus the monitor's margins.
         """
+        if not self._needs_aside():
+            return
         a = self.active["robot"]
-        if a is None or self.active["human"] is not None or self._aside_for == a.task.id:
-            return
         p = a.task.position
-        c = self.monitor.config
-        clear = self.product.cell.sr2 + c.uncertainty + c.resume_margin + c.slow_band / 2
-        if math.dist(self.hand, p) >= clear:
-            return
+        clear = self._clear_distance()
         dx, dy = self.hand[0] - p[0], self.hand[1] - p[1]
         norm = math.hypot(dx, dy)
         if norm < 1e-6:  # straight above the task: step toward where the operator came from
@@ -459,6 +603,7 @@ class Twin:
             dx, dy = hs[0] - p[0], hs[1] - p[1]
             norm = math.hypot(dx, dy) or 1.0
         aside = (p[0] + clear * 1.05 * dx / norm, p[1] + clear * 1.05 * dy / norm, max(self.hand[2], p[2]))
+        self._human_sync(self.metrics.steps)  # the FMU reaches t + h with its old inputs first
         self.human.set_inputs(target_x=aside[0], target_y=aside[1], target_z=aside[2], command=3)
         self._aside_for = a.task.id
         self._emit(_clock(self.metrics.steps, self.h), ev.Message(
@@ -516,11 +661,19 @@ class Twin:
             self._robot_result = status.outcome
 
     def _robot_advance(self, n: int, override: float):
-        """MuJoCo substeps of one macro step; returns (outcome, detail) when the robot task ended."""
-        result = getattr(self, "_robot_result", None)
+        """MuJoCo substeps of one macro step; returns (outcome, detail) when the robot task ended.
+
+        Lock-step runs the physics every step. Otherwise an arm that holds its pose (no task, or a timed
+        tool action under a steady override) is quiescent: its physics state stays exactly as it is, no
+        substeps, until the step in which the tool action ends."""
+        result = self._robot_result
         self._robot_result = None
         sub = int(round(self.h / self.cell.timestep))
         was_busy = self.executor.status.busy
+        if not self.cfg.lockstep and result is None:
+            until = self.executor.quiescent_until(override)
+            if until is not None and n < self._event_step(until, n):
+                return None
         if not was_busy:
             # The arm holds its last reference: nothing for the controller to do, physics only.
             self.cell.step(sub)
@@ -543,6 +696,7 @@ class Twin:
         if self.emulator is not None:
             self.emulator.step(t)
         self.driver.step(t)
+        self._tx_seen = getattr(self.driver, "tx_count", -1)
         frames = self.driver.drain_log()
         self.metrics.can_frames += len(frames)
         return [ev.CanFrame(f.t, f.arbitration_id, f.data, f.direction, f.name, f.signals) for f in frames]

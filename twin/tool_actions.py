@@ -76,6 +76,10 @@ class PartRemoval:
             self.p = float(self.rng.uniform(lo, hi))
             self.fail = bool(self.rng.random() < self.p)
 
+    def quiet_until(self) -> float | None:
+        """Nothing happens before the removal time is up (the executor may hold the arm without stepping)."""
+        return None if self.end is None else self.end - 1e-9
+
     def step(self, t: float) -> Outcome | None:
         if self.end is None or t < self.end - 1e-9:
             return None

@@ -187,6 +187,7 @@ class ScrewdriverDriver(FrameEndpoint):
         self._ping_seq: int | None = None
         self._ping_reply = False
         self._drained = 0
+        self.tx_count = 0  # frames handed to the bus; a change tells a stepped master a frame is in flight
 
     # ----------------------------------------------------------------- logs
     def drain_log(self) -> list[FrameRecord]:
@@ -349,7 +350,13 @@ class ScrewdriverDriver(FrameEndpoint):
         frame_id, data = codec.encode_command(seq=self._next_seq(), enable=True, stop=True)
         self._transmit(frame_id, data, t)
 
+    def exchange_due(self, tx_seen: int) -> bool:
+        """A stepped master must exchange frames now: a job runs (its command repeat and supervision are
+        on the 10 ms grid) or a frame went out since the master saw ``tx_count == tx_seen``."""
+        return self.busy or self.tx_count != tx_seen
+
     def _transmit(self, frame_id: int, data: bytes, t: float) -> None:
+        self.tx_count += 1
         if self._send_frame(frame_id, data, t):
             self.stats.tx += 1
         else:

@@ -228,6 +228,16 @@ class ScrewdriverEmulator(FrameEndpoint):
             self._emit_due(t)
         self._release_delayed(t)
 
+    def next_due_tick(self) -> int:
+        """Device tick at which the next frame is due if no frame arrives meanwhile (a stepped master
+        exchanges frames then, not every macro step). While a job runs, a fault is injected or frames
+        are held back, that is the next tick."""
+        f = self.faults
+        if self.state == DeviceState.RUNNING or self._delayed or f.stuck or f.bus_off or f.delay_s > 0:
+            return self._n + 1
+        every = self._idle_status_every
+        return min((self._last_status_k + 1) * every, (self._last_hb_k + 1) * self._hb_every)
+
     def run(
         self,
         duration_s: float | None = None,

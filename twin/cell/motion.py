@@ -189,6 +189,13 @@ class JointMotion:
     def last(self) -> MotionSample:
         return self._last
 
+    def holding(self, override: float = 1.0) -> bool:
+        """The arm rests at its goal and the trajectory clock already runs at ``override``: ``update``
+        would return the same sample and leave every state as it is (an event-driven master may skip it)."""
+        target = float(min(max(override, 0.0), 1.0))
+        return ((not self._planned or self._last.finished) and self._clock_in.current_velocity[0] == target
+                and self._clock_in.current_acceleration[0] == 0.0)
+
     def tcp_speed(self) -> float:
         """Commanded TCP speed of the last sample, m/s (for the safety monitor)."""
         return float(np.linalg.norm(self.kin.tcp_velocity(self._last.q, self._last.qd)))

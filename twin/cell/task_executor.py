@@ -62,6 +62,9 @@ class ToolAction(Protocol):
     def step(self, t: float) -> Outcome | None:
         """One control cycle; ``None`` while working, else the outcome."""
 
+    # Optional: ``quiet_until() -> float | None``, the simulated time before which ``step`` returns ``None``
+    # and changes nothing (a timed action knows it; one that talks to a device returns ``None``).
+
 
 class TimedToolAction:
     """The task's ``robot_time`` elapses, then the outcome is ``done``.
@@ -76,6 +79,9 @@ class TimedToolAction:
 
     def start(self, task: Task, t: float) -> None:
         self._end = t + (task.robot_time if self.duration is None else self.duration)
+
+    def quiet_until(self) -> float | None:
+        return None if self._end is None else self._end - 5e-7
 
     def step(self, t: float) -> Outcome | None:
         if self._end is None:
@@ -190,6 +196,17 @@ class RobotTaskExecutor:
         self._phase, self._outcome = phase, outcome
         self.cell.active_task = None
         return self.status
+
+    def quiescent_until(self, override: float = 1.0) -> float | None:
+        """Simulated time before which ``step`` would change nothing: ``inf`` when no task runs, the tool
+        action's end while the arm holds the task point under a steady ``override``; ``None`` when the
+        next control cycle matters (the arm moves, is being slowed, or the tool talks to a device)."""
+        if not self.status.busy:
+            return float("inf")
+        if self._phase != "tool" or self._tool is None or not self.motion.holding(override):
+            return None
+        fn = getattr(self._tool, "quiet_until", None)
+        return fn() if fn is not None else None
 
     def step(self, t: float, override: float = 1.0) -> ExecutorStatus:
         """One control cycle at simulated time ``t`` under the safety ``override``."""
