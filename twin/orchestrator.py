@@ -148,6 +148,9 @@ class Twin:
             "sr1": c.sr1, "sr2": c.sr2, "comfort_distance": c.comfort_distance, "seed": int(self.cfg.seed),
         })
         self._build_robot()
+        from twin.predictor_data import standby_hint  # the same formula that labels the CNN's training data
+
+        self._standby_hint = standby_hint  # imported at setup (it pulls in the image renderer)
 
     def _build_robot(self) -> None:
         from twin.cell.task_executor import RobotTaskExecutor
@@ -499,10 +502,8 @@ class Twin:
 
     def _hint(self, task: Task) -> tuple[float, float]:
         """000 Sec. III-A Case II: unit vector from the task toward the mean of the unfinished tasks."""
-        from twin.predictor_data import standby_hint  # the same formula that labels the CNN's training data
-
         others = [self.product.task(tid).position[:2] for tid in self.remaining if tid != task.id]
-        return standby_hint(np.asarray(task.position[:2]), np.asarray(others).reshape(-1, 2))
+        return self._standby_hint(np.asarray(task.position[:2]), np.asarray(others).reshape(-1, 2))
 
     # -- one macro step -----------------------------------------------------------------
     def _step(self, n: int) -> None:
@@ -699,6 +700,8 @@ class Twin:
         self._tx_seen = getattr(self.driver, "tx_count", -1)
         frames = self.driver.drain_log()
         self.metrics.can_frames += len(frames)
+        if self.recorder is None:  # decoded only for the log
+            return []
         return [ev.CanFrame(f.t, f.arbitration_id, f.data, f.direction, f.name, f.signals) for f in frames]
 
     # -- recording ---------------------------------------------------------------------------

@@ -89,9 +89,22 @@ def open_bus(kind: str, channel: str | None = None, *, port: int = DEFAULT_UDP_P
         raise BusConfigError(f"bus {kind}:{channel}: cannot open: {exc}") from exc
 
 
+class _Message(can.Message):
+    """A frame we send. python-can's virtual bus deep-copies every frame for every receiver, and a deep
+    copy of the payload goes through copyreg (most of the cost of a virtual-bus frame); this copy makes
+    the same independent message, payload included, directly."""
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo):  # noqa: ARG002
+        m = can.Message.__copy__(self)
+        m.data = bytearray(self.data)
+        return m
+
+
 def to_message(rec: FrameRecord, channel: str = "sd0") -> can.Message:
     """A python-can message for a record, stamped with its simulated time."""
-    return can.Message(
+    return _Message(
         timestamp=rec.t,
         arbitration_id=rec.id,
         is_extended_id=False,

@@ -50,6 +50,7 @@ moves the tip faster than the cap (a test samples it densely).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import Literal
 
@@ -304,8 +305,8 @@ class JointMotion:
             return np.asarray(pos), np.asarray(vel), np.asarray(acc)
         (sig,), (sig_d,), (sig_dd,) = self._traj1.at_time(s)
         sig = min(max(sig, 0.0), 1.0)
-        q1, q2 = self._spline(sig, 1), self._spline(sig, 2)
-        return self._spline(sig), q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
+        q0, q1, q2 = _cubic_at(self._spline, sig)
+        return q0, q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
 
     # --- online ---------------------------------------------------------------------
 
@@ -330,3 +331,15 @@ class JointMotion:
         self._s = s
         self._last = MotionSample(q, qd, qdd, s, r, finished)
         return self._last
+
+
+def _cubic_at(spline: CubicSpline, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Value, first and second derivative of a cubic ``spline`` at ``x`` inside its breakpoints: the
+    piecewise polynomial evaluated directly (scipy's call costs ~10 us each, three per control cycle)."""
+    bp = spline.x
+    i = min(max(bisect.bisect_right(bp, x) - 1, 0), len(bp) - 2)
+    dx = float(x - bp[i])
+    d2 = dx * dx
+    basis = np.array([[d2 * dx, d2, dx, 1.0], [3.0 * d2, 2.0 * dx, 1.0, 0.0], [6.0 * dx, 2.0, 0.0, 0.0]])
+    out = basis @ spline.c[:, i]
+    return out[0], out[1], out[2]

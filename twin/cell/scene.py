@@ -313,6 +313,8 @@ class Cell:
         self._home_key = m.key("home").id
         self._acc = np.zeros(m.nv)
         self._force = np.zeros(m.nv)
+        # The servo references are written every 2 ms: contiguous index sets as slices (views, no gather).
+        self._ix_pos, self._ix_vel, self._ix_dof = (_as_slice(a) for a in (self._act_pos, self._act_vel, self._dadr))
         self._steps = 0
         self.active_task: str | None = None
         self.reset()
@@ -380,15 +382,16 @@ class Cell:
         ``qfrc_applied`` on the arm's joints (the computed-torque term a servo
         drive would add), which keeps the lag in the jerk phases small.
         """
-        self.data.ctrl[self._act_pos] = q
-        self.data.ctrl[self._act_vel] = 0.0 if qd is None else qd
+        d, dof = self.data, self._ix_dof
+        d.ctrl[self._ix_pos] = q
+        d.ctrl[self._ix_vel] = 0.0 if qd is None else qd
         if qdd is None:
-            self.data.qfrc_applied[self._dadr] = 0.0
+            d.qfrc_applied[dof] = 0.0
         else:
-            self._acc[:] = 0.0
-            self._acc[self._dadr] = qdd
-            mujoco.mj_mulM(self.model, self.data, self._force, self._acc)
-            self.data.qfrc_applied[self._dadr] = self._force[self._dadr]
+            self._acc.fill(0.0)
+            self._acc[dof] = qdd
+            mujoco.mj_mulM(self.model, d, self._force, self._acc)
+            d.qfrc_applied[dof] = self._force[dof]
 
     def joint_targets(self) -> np.ndarray:
         return self.data.ctrl[self._act_pos].copy()
@@ -492,3 +495,10 @@ class Cell:
             raise RuntimeError("a mesh path into the package is left in the MJCF")
         path.write_text(xml)
         return path
+
+
+def _as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """``index`` as a slice where it is a contiguous ascending run, else unchanged."""
+    if len(index) and np.array_equal(index, np.arange(index[0], index[0] + len(index))):
+        return slice(int(index[0]), int(index[0]) + len(index))
+    return index
