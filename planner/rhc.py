@@ -76,7 +76,8 @@ class RHCPlanner(PlannerBase):
 
     Configuration: ``horizon`` (N, default 3 as in 000 Case I-II), ``predictor``
     (``none``, ``rule-v1``, ``cnn-v1``) and ``predictor_config`` (passed to
-    ``planner.predictor.make_predictor``).
+    ``planner.predictor.make_predictor``), or ``predictor_instance``: a ready
+    predictor shared with the host (then ``predictor`` only names it).
     """
 
     id = "rhc-v1"
@@ -88,8 +89,12 @@ class RHCPlanner(PlannerBase):
             raise PlannerError(f"rhc-v1: config.horizon: must be an integer >= 1, got {horizon!r}")
         self.horizon = horizon
         pid = self.config.get("predictor") or "none"
+        shared = self.config.get("predictor_instance")
         try:
-            self.predictor = make_predictor(str(pid), product, self.config.get("predictor_config"))
+            # A host (the twin) may hand over the predictor it uses itself: one instance, so the prediction
+            # error it logs describes the predictor the planner planned with.
+            self.predictor = shared if shared is not None else make_predictor(
+                str(pid), product, self.config.get("predictor_config"))
         except PredictorError as exc:
             raise PlannerError(f"rhc-v1: config.predictor: {exc}") from exc
         except (OSError, RuntimeError) as exc:

@@ -24,15 +24,20 @@ import numpy as np
 ProgressFn = Callable[[str], None]
 
 
-def _twin_rtf(scenario: str, logging: bool, rerun: bool, seed: int = 0) -> dict[str, Any]:
-    from twin.orchestrator import Twin, TwinConfig
-    from twin.scenario import load
+def _twin_rtf(scenario: str, logging: bool, rerun: bool, seed: int = 0, planner: str = "greedy-v1",
+              lockstep: bool = False) -> dict[str, Any]:
+    from twin.config import resolve
+    from twin.orchestrator import Twin
 
-    sc = load(scenario)
+    sc, cfg = resolve(scenario, planner=planner, seed=seed, logging=logging, rerun=rerun, lockstep=lockstep)
     with tempfile.TemporaryDirectory() as tmp:
-        twin = Twin(sc, TwinConfig(seed=seed, logging=logging, rerun=rerun), out_dir=Path(tmp) if logging else None)
+        twin = Twin(sc, cfg, out_dir=Path(tmp) if logging else None)
+        cpu0 = time.process_time()
         s = twin.run()
-    return {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"]}
+        cpu = time.process_time() - cpu0 - s.get("setup_s", 0.0)
+    # CPU seconds next to the wall clock: on a shared machine they say what the run itself cost.
+    return {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"],
+            "cpu_s": cpu, "rtf_cpu": s["sim_time_s"] / cpu if cpu > 0 else None, "makespan_s": s["makespan_s"]}
 
 
 def _bare_mj_step(scenario: str, seconds: float) -> dict[str, Any]:
@@ -47,13 +52,15 @@ def _bare_mj_step(scenario: str, seconds: float) -> dict[str, Any]:
     m, d = cell.model, cell.data
     for _ in range(500):  # warm caches, as the twin's own steps are warm
         mujoco.mj_step(m, d)
-    wall = float("inf")
+    wall = cpu = float("inf")
     for _ in range(3):  # best of three: the baseline should be the fastest physics can go here
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             mujoco.mj_step(m, d)
         wall = min(wall, time.perf_counter() - t0)
-    return {"sim_s": seconds, "wall_s": wall, "rtf": seconds / wall, "us_per_step": wall / n * 1e6}
+        cpu = min(cpu, time.process_time() - c0)
+    return {"sim_s": seconds, "wall_s": wall, "rtf": seconds / wall, "us_per_step": wall / n * 1e6,
+            "cpu_s": cpu, "rtf_cpu": seconds / cpu}
 
 
 def _mcap_rate(n: int = 20000) -> dict[str, Any]:
@@ -96,25 +103,40 @@ def _planner_latency(planners: list[str], scenario: str = "hdd", episodes: int =
     return out
 
 
-def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, scenario: str = "hdd") -> dict[str, Any]:
+def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, scenario: str = "hdd",
+              planner: str = "greedy-v1", lockstep: bool = True) -> dict[str, Any]:
     say = progress or (lambda _msg: None)
     res: dict[str, Any] = {"machine": {"python": platform.python_version(), "processor": platform.processor(),
                                        "cpus": __import__("os").cpu_count()}, "scenario": scenario}
     say("twin, full logging")
-    full = _twin_rtf(scenario, logging=True, rerun=True)
+    full = _twin_rtf(scenario, logging=True, rerun=True, planner=planner)
     say("twin, MCAP only")
-    mcap_only = _twin_rtf(scenario, logging=True, rerun=False)
+    mcap_only = _twin_rtf(scenario, logging=True, rerun=False, planner=planner)
     say("twin, no logging")
-    bare_twin = _twin_rtf(scenario, logging=False, rerun=False)
+    bare_twin = _twin_rtf(scenario, logging=False, rerun=False, planner=planner)
     say("bare mj_step")
-    bare = _bare_mj_step(scenario, min(60.0, full["sim_s"]))
+    # Bare lock-step physics of the whole run: every 2 ms step of the simulated time the twin covered.
+    bare = _bare_mj_step(scenario, full["sim_s"])
+    res["planner"] = planner
     res["twin"] = {
         "full_logging": full, "mcap_only": mcap_only, "no_logging": bare_twin, "bare_mj_step": bare,
         "ratio_full_to_bare": full["rtf"] / bare["rtf"], "ratio_nolog_to_bare": bare_twin["rtf"] / bare["rtf"],
         "ratio_full_to_nolog": full["rtf"] / bare_twin["rtf"],
+        "cpu_ratio_full_to_bare": full["rtf_cpu"] / bare["rtf_cpu"],
+        "cpu_ratio_nolog_to_bare": bare_twin["rtf_cpu"] / bare["rtf_cpu"],
     }
+    if lockstep:
+        say("twin, lock-step reference (full logging, no logging)")
+        lf = _twin_rtf(scenario, logging=True, rerun=True, planner=planner, lockstep=True)
+        ln = _twin_rtf(scenario, logging=False, rerun=False, planner=planner, lockstep=True)
+        res["twin"]["lockstep"] = {
+            "full_logging": lf, "no_logging": ln,
+            "ratio_full_to_bare": lf["rtf"] / bare["rtf"], "ratio_nolog_to_bare": ln["rtf"] / bare["rtf"],
+            "speedup_full": full["rtf"] / lf["rtf"], "speedup_nolog": bare_twin["rtf"] / ln["rtf"],
+            "cpu_speedup_full": lf["cpu_s"] / full["cpu_s"], "cpu_speedup_nolog": ln["cpu_s"] / bare_twin["cpu_s"],
+        }
     say("FMU round trip")
-    from benchmarks.bench_fmu import bench_round_trip
+    from twin.perf.fmu import bench_round_trip
 
     res["fmu"] = bench_round_trip(n=5000, repeats=3)
     if all_figures:
@@ -124,15 +146,15 @@ def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, sce
         planners = [p for p in available_planners() if p not in ("fixed-plan-v1",)]
         res["planner_latency"] = _planner_latency(planners)
         say("rhc-v1 horizons and the CNN predictor")
-        from benchmarks.bench_rhc import bench_rhc
+        from twin.perf.rhc import bench_rhc
 
         res["rhc"] = bench_rhc(episodes=10, scenes=500)
         say("kinematic evaluator")
-        from benchmarks.bench_evaluator import time_episode
+        from twin.perf.evaluator import time_episode
 
         res["evaluator"] = time_episode("hdd", "greedy-v1", 300)
         say("CAN round trip")
-        from benchmarks.bench_can import bench_can
+        from twin.perf.can import bench_can
 
         res["can"] = bench_can(repeat=1000)
         say("MCAP messages per second")
@@ -158,7 +180,16 @@ def table_rows(res: dict[str, Any]) -> list[tuple[str, str, str]]:
          f"{tw['mcap_only']['rtf'] / tw['bare_mj_step']['rtf']:.2f}"),
         ("twin, full logging (MCAP + Rerun)", f"{tw['full_logging']['rtf']:.0f}x real time",
          f"{tw['ratio_full_to_bare']:.2f}"),
+        ("  same, in CPU seconds (no logging / full)", f"{tw['cpu_ratio_nolog_to_bare']:.2f} / "
+         f"{tw['cpu_ratio_full_to_bare']:.2f}", "-"),
     ]
+    if "lockstep" in tw:
+        ls = tw["lockstep"]
+        rows.append(("lock-step twin, no logging / full", f"{ls['no_logging']['rtf']:.0f}x / "
+                     f"{ls['full_logging']['rtf']:.0f}x real time",
+                     f"{ls['ratio_nolog_to_bare']:.2f} / {ls['ratio_full_to_bare']:.2f}"))
+        rows.append(("event-driven over lock-step, no logging / full", f"{ls['speedup_nolog']:.2f}x / "
+                     f"{ls['speedup_full']:.2f}x", "-"))
     fmu = res["fmu"]
     base = fmu.get("fmu2slave_us")
     if base:
@@ -183,6 +214,9 @@ def table_rows(res: dict[str, Any]) -> list[tuple[str, str, str]]:
         rows.append(("sweep, 1 worker (baseline)", f"{sweep['episodes_per_min_1']:.1f} episodes/min", "1.00"))
         rows.append(("sweep, 2 workers", f"{sweep['episodes_per_min_2']:.1f} episodes/min",
                      f"{sweep['episodes_per_min_2'] / sweep['episodes_per_min_1']:.2f}"))
+    if "episodes_per_min_1_lockstep" in sweep:
+        rows.append(("sweep, 1 worker, lock-step master", f"{sweep['episodes_per_min_1_lockstep']:.1f} episodes/min",
+                     f"{sweep['speedup_1_over_lockstep']:.2f} (event-driven over it)"))
     return rows
 
 

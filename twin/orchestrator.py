@@ -38,7 +38,7 @@ import math
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -59,34 +59,10 @@ from planner.domain import TaskDone as PlannerTaskDone
 from planner.domain import TaskFailed as PlannerTaskFailed
 from planner.registry import make as make_planner
 from twin import events as ev
+from twin.config import TwinConfig  # noqa: F401 - re-exported: the twin's configuration
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
-from twin.safety import SafetyMonitor, SSMConfig
+from twin.safety import SafetyMonitor, SSMConfig  # noqa: F401
 from twin.scenario import Scenario
-
-
-@dataclass(frozen=True)
-class TwinConfig:
-    planner: str = "greedy-v1"
-    predictor: str = "none"
-    seed: int = 0
-    planner_config: dict[str, Any] = field(default_factory=dict)
-    macro_step: float = 0.01
-    frame_every: int = 5  # frames (/tf, /scene, Rerun) at 20 Hz
-    human_every: int = 10  # /human at 10 Hz
-    mode: str | None = None  # override the scenario's parallel/sequential
-    logging: bool = True
-    rerun: bool = True
-    max_sim_time: float = 1800.0
-    bus: str = "virtual"
-    bus_channel: str = "hrc-twin-screwdriver"
-    external_emulator: bool = False
-    # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
-    # exactly when the screwdriver emulator runs as its own, real-time process.
-    realtime: bool | None = None
-    handover_after: int | None = None  # hand a task the robot keeps failing to the human
-    ssm: SSMConfig = field(default_factory=SSMConfig)
-    # Step every component every macro step (the reference the event-driven master is checked against).
-    lockstep: bool = False
 
 
 class TwinError(Exception):
@@ -105,7 +81,11 @@ class Twin:
     """One co-simulated run. ``run()`` returns the summary; files land in ``out_dir``."""
 
     def __init__(self, scenario: Scenario, config: TwinConfig, out_dir: Path | None = None,
-                 run_id: str | None = None):
+                 run_id: str | None = None, *, components: dict[str, Any] | None = None,
+                 sinks: list[Any] | None = None):
+        """``components`` replaces built-in components by name (``human``, ``planner``, ``predictor``); an
+        injected human must offer the FMU adapter's ports (see ``twin.diagram``). ``sinks`` are extra
+        recorder sinks (objects), next to those ``config.sinks`` names."""
         from twin.scenario import with_cell
 
         if config.mode:
@@ -117,24 +97,47 @@ class Twin:
         self.run_id = run_id or f"{scenario.name}-{config.planner}-s{config.seed}"
         self.out_dir = Path(out_dir) if out_dir else None
         self.rng = np.random.default_rng([config.seed, 0x7417])
-        # Planner and predictor first: a bad plan file or predictor fails before anything is started.
-        self.planner = make_planner(config.planner)
+        injected = dict(components or {})
+        unknown = set(injected) - {"human", "planner", "predictor"}
+        if unknown:
+            raise TwinError(f"components: cannot replace {', '.join(sorted(unknown))} "
+                            "(replaceable: human, planner, predictor)")
+        self._extra_sinks = list(sinks or [])
+        # Predictor and planner first: a bad plan file or predictor fails before anything is started. One
+        # predictor instance serves the planner and the twin's own forecast, so the logged prediction
+        # error describes the predictor the planner used.
+        self.predictor = injected["predictor"] if "predictor" in injected else self._make_predictor()
+        self.planner = injected.get("planner") or make_planner(config.planner)
         pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
+        if self.predictor is not None:
+            pcfg["predictor_instance"] = self.predictor
         self.planner.reset(self.product, pcfg)
-        self.predictor = self._make_predictor()
-        self._build_components()
+        self._build_components(injected.get("human"))
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
+        self.diagram = self._wire()
 
     # -- wiring -------------------------------------------------------------------------
-    def _build_components(self) -> None:
+    def _wire(self):
+        """The checked diagram of this run's components (``twin.diagram``); raises TwinError on a misfit."""
+        from twin.diagram import WiringError, build_twin_diagram
+        from twin.recorder import Recorder
+
+        systems = {"human": self.human, "robot": self.cell, "executor": self.executor, "screwdriver": self.driver,
+                   "safety": self.monitor, "round": self.planner,
+                   "recorder": Recorder(self._extra_sinks)}
+        try:
+            return build_twin_diagram(systems)
+        except WiringError as exc:
+            raise TwinError(f"wiring: {exc}") from exc
+
+    def _build_components(self, human=None) -> None:
         from twin.cell.checks import check_reachability
         from twin.cell.kinematics import Kinematics
         from twin.cell.scene import Cell
-        from twin.human_fmu import HumanFMU, fmu_path
 
         product = self.product
         self.cell = Cell(product)
@@ -142,15 +145,20 @@ class Twin:
         problems = check_reachability(product, self.kin)
         if problems:
             raise TwinError("; ".join(problems))
-        c = product.cell
-        self.human = HumanFMU(fmu_path(), instance_name="human", parameters={
-            "hand_speed": c.hand_speed, "x0": c.human_start[0], "y0": c.human_start[1], "z0": c.human_start[2],
-            "sr1": c.sr1, "sr2": c.sr2, "comfort_distance": c.comfort_distance, "seed": int(self.cfg.seed),
-        })
+        self.human = human if human is not None else self._make_human()
         self._build_robot()
         from twin.predictor_data import standby_hint  # the same formula that labels the CNN's training data
 
         self._standby_hint = standby_hint  # imported at setup (it pulls in the image renderer)
+
+    def _make_human(self):
+        from twin.human_fmu import HumanFMU, fmu_path
+
+        c = self.product.cell
+        return HumanFMU(fmu_path(), instance_name="human", parameters={
+            "hand_speed": c.hand_speed, "x0": c.human_start[0], "y0": c.human_start[1], "z0": c.human_start[2],
+            "sr1": c.sr1, "sr2": c.sr2, "comfort_distance": c.comfort_distance, "seed": int(self.cfg.seed),
+        })
 
     def _build_robot(self) -> None:
         from twin.cell.task_executor import RobotTaskExecutor
@@ -163,13 +171,14 @@ class Twin:
         from drivers.screwdriver.bus import open_bus
         from drivers.screwdriver.driver import ScrewdriverDriver
 
-        self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
+        channel = self.cfg.channel()
+        self.bus = open_bus(self.cfg.bus, channel)
         self.emulator = None
         self.emu_bus = None
         if not self.cfg.external_emulator:
             from drivers.screwdriver.emulator import ScrewdriverEmulator
 
-            self.emu_bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
+            self.emu_bus = open_bus(self.cfg.bus, channel)
             # Idle status every 100 ms (10 ms while loosening): the same information, a tenth of the frames.
             self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed), idle_status_period_s=0.1)
         self.driver = ScrewdriverDriver(self.bus)
@@ -707,19 +716,20 @@ class Twin:
     # -- recording ---------------------------------------------------------------------------
     def _open_logs(self) -> None:
         if not (self.cfg.logging and self.out_dir):
+            if self._extra_sinks:  # injected sinks listen even without files of our own
+                from twin.recorder import Recorder
+
+                self.recorder = Recorder(list(self._extra_sinks))
+                self.can_log = None
+                self.recorder.start(self.metadata())
             return
         from twin.cell.description import URDF
-        from twin.recorder import Recorder
-        from twin.recorder.mcap_sink import McapSink
+        from twin.recorder import Recorder, SinkContext, make_sink
 
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        positions = {t.id: t.position for t in self.product.tasks}
-        sinks = [McapSink(self.out_dir / "run.mcap", positions)]
-        if self.cfg.rerun:
-            from twin.recorder.rerun_sink import RerunSink
-
-            sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF))
-        self.recorder = Recorder(sinks)
+        ctx = SinkContext(self.run_id, {t.id: t.position for t in self.product.tasks}, URDF)
+        sinks = [make_sink(name, self.out_dir, ctx) for name in self.cfg.sink_names()]
+        self.recorder = Recorder(sinks + self._extra_sinks)
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
 

@@ -29,35 +29,15 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def resolve_config(scenario: str, *, planner=None, plan=None, predictor=None, seed=None, mode=None, horizon=None,
-                   params=None, bus="virtual", channel=None, external_emulator=False, logging=True, rerun=True,
-                   max_sim_time=1800.0):
+def resolve_config(scenario: str, **options):
+    """``twin.config.resolve`` for the command line: a bad option is one line on stderr and exit 2."""
     from twin.cli import fail
-    from twin.orchestrator import TwinConfig
-    from twin.scenario import load
+    from twin.config import ConfigError, resolve
 
-    sc = load(scenario)
-    planner_config: dict[str, Any] = dict(params or {})
-    planner_id = planner or sc.run.planner
-    if plan is not None:
-        if not Path(plan).is_file():
-            fail(f"{plan}: plan: no such file")
-        planner_id = "fixed-plan-v1"
-        planner_config["plan"] = str(plan)
-    if horizon is not None:
-        planner_config["horizon"] = horizon
-    from planner.registry import load_class
-
-    load_class(planner_id)  # unknown ids fail here with a clear line
-    cfg = TwinConfig(
-        planner=planner_id, predictor=predictor or sc.run.predictor,
-        seed=sc.run.seed if seed is None else seed, planner_config=planner_config,
-        macro_step=sc.run.macro_step, mode=mode, logging=logging, rerun=rerun, max_sim_time=max_sim_time,
-        bus=bus, bus_channel=channel or ("239.74.163.2" if bus == "udp_multicast" else
-                                         "can0" if bus == "socketcan" else "hrc-twin-screwdriver"),
-        external_emulator=external_emulator,
-    )
-    return sc, cfg
+    try:
+        return resolve(scenario, **options)
+    except ConfigError as exc:
+        fail(str(exc))
 
 
 def run_twin(scenario: str, *, out=None, quiet=False, **kw) -> dict[str, Any]:

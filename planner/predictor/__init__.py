@@ -12,38 +12,82 @@ from typing import Any
 from planner.domain import Product
 from planner.predictor.base import HumanPredictor, NonePredictor, Prediction, sector_angle, sector_of
 
-KNOWN = ("none", "rule-v1", "cnn-v1")
+GROUP = "hrc_twin.predictors"
+
+# Built-ins are listed here too so a source checkout works without installing. A plugin's entry point
+# names a callable ``(product, config) -> HumanPredictor``, imported only when asked for.
+BUILTIN: dict[str, str] = {
+    "none": "planner.predictor:_make_none",
+    "rule-v1": "planner.predictor:_make_rule",
+    "cnn-v1": "planner.predictor:_make_cnn",
+}
+KNOWN = tuple(BUILTIN)
 
 
 class PredictorError(ValueError):
     """Unknown predictor id or unusable predictor configuration."""
 
+    @staticmethod
+    def unknown(predictor_id: str) -> str:
+        return f"unknown predictor {predictor_id!r}; known: {', '.join(known_predictors())}"
+
+
+def _discovered() -> dict[str, str]:
+    from importlib.metadata import entry_points
+
+    found = dict(BUILTIN)
+    for ep in entry_points(group=GROUP):
+        found[ep.name] = ep.value
+    return found
+
+
+def known_predictors() -> list[str]:
+    """Built-in ids first, then those plugins add through the ``hrc_twin.predictors`` entry points."""
+    table = _discovered()
+    return [*KNOWN, *sorted(k for k in table if k not in BUILTIN)]
+
+
+def _make_none(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001
+    return NonePredictor()
+
+
+def _make_rule(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001
+    from planner.predictor.rule import RulePredictor
+
+    return RulePredictor(**{k: float(cfg[k]) for k in ("standby_distance", "comfort_distance") if k in cfg})
+
+
+def _make_cnn(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001
+    from planner.predictor.cnn import CNNPredictor
+
+    return CNNPredictor.load(cfg.get("weights"), standby_distance=cfg.get("standby_distance"))
+
 
 def make_predictor(predictor_id: str, product: Product | None = None,
                    config: Mapping[str, Any] | None = None) -> HumanPredictor:
-    """Build a predictor by id.
+    """Build a predictor by id (the registry: built-ins and ``hrc_twin.predictors`` entry points).
 
     Args:
-        predictor_id: One of ``none``, ``rule-v1``, ``cnn-v1``.
+        predictor_id: ``none``, ``rule-v1``, ``cnn-v1`` or a plugin's id.
         product: The product to predict for (unused by the built-ins but part of the contract).
         config: Options: ``standby_distance``, ``comfort_distance`` (rule-v1 and cnn-v1),
             ``weights`` (cnn-v1, a ``.pt`` path; default the shipped ``cnn_v1.pt``).
 
     Raises:
-        PredictorError: for an unknown id, listing the known ones.
+        PredictorError: for an unknown id, listing the known ones, or a plugin that fails to load.
     """
-    cfg = dict(config or {})
-    if predictor_id == "none":
-        return NonePredictor()
-    if predictor_id == "rule-v1":
-        from planner.predictor.rule import RulePredictor
+    import importlib
 
-        return RulePredictor(**{k: float(cfg[k]) for k in ("standby_distance", "comfort_distance") if k in cfg})
-    if predictor_id == "cnn-v1":
-        from planner.predictor.cnn import CNNPredictor
+    table = _discovered()
+    if predictor_id not in table:
+        raise PredictorError(PredictorError.unknown(predictor_id))
+    target = table[predictor_id]
+    module_name, _, attr = target.partition(":")
+    try:
+        factory = getattr(importlib.import_module(module_name), attr)
+    except Exception as exc:  # noqa: BLE001 - any plugin failure is reported by name
+        raise PredictorError(f"predictor plugin {predictor_id!r} ({target}) failed to load: {exc}") from exc
+    return factory(product, dict(config or {}))
 
-        return CNNPredictor.load(cfg.get("weights"), standby_distance=cfg.get("standby_distance"))
-    raise PredictorError(f"unknown predictor {predictor_id!r}; known: {', '.join(KNOWN)}")
 
-
-__all__ = ["KNOWN", "HumanPredictor", "Prediction", "PredictorError", "make_predictor", "sector_angle", "sector_of"]
+__all__ = ["GROUP", "KNOWN", "known_predictors", "HumanPredictor", "Prediction", "PredictorError", "make_predictor", "sector_angle", "sector_of"]

@@ -8,18 +8,18 @@ from pathlib import Path
 
 import pytest
 
+from twin.config import resolve
 from twin.human_fmu import HumanFMU, fmu_path
 from twin.metrics import deterministic_view
-from twin.orchestrator import Twin, TwinConfig
-from twin.scenario import load
+from twin.orchestrator import Twin
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mcap_log import messages  # noqa: E402
 
 
 def _run(scenario: str, planner: str, lockstep: bool, out: Path | None = None) -> dict:
-    cfg = TwinConfig(planner=planner, lockstep=lockstep, logging=out is not None, rerun=False)
-    return Twin(load(scenario), cfg, out_dir=out, run_id=f"{scenario}-{planner}").run()
+    sc, cfg = resolve(scenario, planner=planner, lockstep=lockstep, logging=out is not None, rerun=False)
+    return Twin(sc, cfg, out_dir=out, run_id=f"{scenario}-{planner}").run()
 
 
 def _plan(s: dict) -> list[tuple[str, str, str]]:

@@ -57,7 +57,7 @@ def test_small_training_run_writes_weights_and_report(tmp_path: Path) -> None:
 @pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
 def test_predictors_are_scored_on_the_twins_own_stand_by_moves() -> None:
     """The in-twin check sees every stand-by move of the run, and both predictors judge the same moves."""
-    from benchmarks.bench_rhc import twin_rounds
+    from twin.perf.rhc import twin_rounds
 
     res = twin_rounds(seeds=1, planners=("greedy-v1",), scenarios=("toybox",))
     assert res["runs"] == 1

@@ -14,6 +14,8 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print the JSON instead of the table."),
         out: Path | None = typer.Option(Path("logs/bench/bench.json"), "--out", help="Where to write the JSON."),
         scenario: str = typer.Option("hdd", "--scenario", help="Scenario for the real-time factor."),
+        planner: str = typer.Option("greedy-v1", "--planner", "-p", help="Planner of the timed twin runs."),
+        no_lockstep: bool = typer.Option(False, "--no-lockstep", help="Skip the lock-step reference runs."),
     ) -> None:
         """Real-time factor with/without logging vs bare mj_step, FMU round trip (--all: every figure)."""
         from rich.console import Console
@@ -24,7 +26,7 @@ def register(app: typer.Typer) -> None:
         err = Console(stderr=True)
         with err.status("benchmarking") as status:
             res = run_bench(all_figures, progress=lambda msg: status.update(f"benchmarking: {msg}"),
-                            scenario=scenario)
+                            scenario=scenario, planner=planner, lockstep=not no_lockstep)
         text = to_json(res)
         if out is not None:
             out.parent.mkdir(parents=True, exist_ok=True)

@@ -29,19 +29,15 @@ def register(app: typer.Typer) -> None:
         no_rerun: bool = typer.Option(False, "--no-rerun", help="Skip the Rerun recording."),
         max_sim_time: float = typer.Option(1800.0, "--max-sim-time", help="Stop after this many simulated seconds."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+        lockstep: bool = typer.Option(False, "--lockstep",
+                                      help="Step every component every 10 ms (the reference for the "
+                                           "event-driven master; same decisions, slower)."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
-        from twin.cli import fail
         from twin.runner import parse_params, run_twin
 
-        if plan is not None and planner not in (None, "fixed-plan-v1"):
-            fail("--plan and --planner: give one of them (a plan runs with fixed-plan-v1)")
-        if mode not in (None, "parallel", "sequential"):
-            fail(f"--mode: expected parallel or sequential, got {mode!r}")
-        if bus not in ("virtual", "udp_multicast", "socketcan"):
-            fail(f"--bus: expected virtual, udp_multicast or socketcan, got {bus!r}")
-        if horizon is not None and horizon < 1:
-            fail(f"--horizon: must be >= 1, got {horizon}")
+        # Every option is checked once, by twin.config.resolve (a bad one: one line, exit 2).
         run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
-                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet)
+                 logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet,
+                 lockstep=lockstep or None)

@@ -19,7 +19,7 @@ TINY = Path(__file__).resolve().parents[2] / "sweeps" / "scenarios" / "screws3.t
 
 
 def bench_sweep(planners: tuple[str, ...] = ("greedy-v1", "random-v1", "rhc-v1"), seeds: int = 4,
-                engine: str = "twin", abba: bool = True) -> dict[str, Any]:
+                engine: str = "twin", abba: bool = True, lockstep: bool = True) -> dict[str, Any]:
     """Run the same sweep with 1 and 2 workers; episodes per minute for each and their ratio.
 
     With ``abba`` the runs go 1, 2, 2, 1 workers and each figure is the mean
@@ -41,10 +41,26 @@ def bench_sweep(planners: tuple[str, ...] = ("greedy-v1", "random-v1", "rhc-v1")
                 raise RuntimeError(f"bench sweep: {len(rep.errors)} episodes failed: {next(iter(rep.errors.values()))}")
             out[f"episodes_{workers}"] = len(rep.ran)
             walls[workers].append(rep.wall_s)
+        if lockstep and engine == "twin":
+            import os
+
+            old = os.environ.get("HRC_TWIN_LOCKSTEP")
+            os.environ["HRC_TWIN_LOCKSTEP"] = "1"
+            try:
+                rep = run_sweep(sweep, logs=Path(tmp) / "lockstep", workers=1, progress=False, plots=False)
+            finally:
+                if old is None:
+                    os.environ.pop("HRC_TWIN_LOCKSTEP", None)
+                else:
+                    os.environ["HRC_TWIN_LOCKSTEP"] = old
+            out["wall_s_1_lockstep"] = rep.wall_s
+            out["episodes_per_min_1_lockstep"] = 60.0 * len(rep.ran) / rep.wall_s
     for workers, w in walls.items():
         out[f"wall_s_{workers}"] = sum(w) / len(w)
         out[f"episodes_per_min_{workers}"] = 60.0 * out[f"episodes_{workers}"] / out[f"wall_s_{workers}"]
     out["speedup_2_over_1"] = out["episodes_per_min_2"] / out["episodes_per_min_1"]
+    if "episodes_per_min_1_lockstep" in out:
+        out["speedup_1_over_lockstep"] = out["episodes_per_min_1"] / out["episodes_per_min_1_lockstep"]
     # What two processes can gain on this machine right now (shared cores, CPU quotas): the same pool on a
     # pure CPU loop. The sweep's scaling efficiency is its speedup over this one.
     out["control_speedup_2_over_1"] = _control_speedup()

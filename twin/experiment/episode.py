@@ -86,20 +86,14 @@ def run_episode(spec: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_twin(ep: Episode) -> dict[str, Any]:
-    from twin.orchestrator import Twin, TwinConfig
-    from twin.scenario import load
+    from twin.config import resolve
+    from twin.orchestrator import Twin
 
-    sc = load(ep.scenario_ref)
-    planner_config: dict[str, Any] = {}
-    if "horizon" in ep.params:
-        planner_config["horizon"] = int(ep.params["horizon"])
-    cfg = TwinConfig(
-        planner=ep.planner, predictor=ep.params.get("predictor", sc.run.predictor), seed=ep.seed,
-        planner_config=planner_config, macro_step=sc.run.macro_step, mode=ep.params.get("mode"),
-        logging=ep.mcap, rerun=ep.mcap and ep.rerun, max_sim_time=ep.max_sim_time,
-        # The in-process emulator on a virtual bus of its own: episodes never hear each other.
-        bus="virtual", bus_channel=f"sweep-{ep.id}",
-    )
+    # The in-process emulator on a virtual bus of its own (resolve's default): episodes never hear each other.
+    sc, cfg = resolve(ep.scenario_ref, planner=ep.planner, predictor=ep.params.get("predictor"), seed=ep.seed,
+                      mode=ep.params.get("mode"),
+                      horizon=int(ep.params["horizon"]) if "horizon" in ep.params else None,
+                      logging=ep.mcap, rerun=ep.mcap and ep.rerun, max_sim_time=ep.max_sim_time)
     out = Path(ep.out_dir)
     (out / SUMMARY).unlink(missing_ok=True)  # a stale summary must never mark a half-run episode finished
     twin = Twin(sc, cfg, out_dir=out, run_id=ep.id)

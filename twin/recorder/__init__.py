@@ -3,10 +3,18 @@
 A sink has ``start(meta)``, ``event(t, record)``, ``can(frame)``,
 ``frame(frame)`` and ``close()``; ``close`` always leaves a readable file,
 whether the run finished, was interrupted or raised.
+
+Sinks are found by name in a registry fed by the entry-point group
+``hrc_twin.sinks`` (built-ins: ``mcap``, ``rerun``). An entry point names a
+callable ``(out_dir, context) -> Sink`` with a :class:`SinkContext`; it is
+imported only when a run asks for that sink.
 """
 
 from __future__ import annotations
 
+import importlib
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Protocol
 
 from twin.events import CanFrame, Frame, Record
@@ -72,3 +80,60 @@ class Recorder:
                 errors.append(exc)
         if errors:
             raise errors[0]
+
+
+GROUP = "hrc_twin.sinks"
+BUILTIN: dict[str, str] = {
+    "mcap": "twin.recorder:_make_mcap",
+    "rerun": "twin.recorder:_make_rerun",
+}
+
+
+class SinkError(ValueError):
+    """Unknown sink name or a sink plugin that fails to load."""
+
+
+@dataclass(frozen=True)
+class SinkContext:
+    """What a sink may need to set itself up: the run's id, the product's task points, the robot's URDF."""
+
+    run_id: str
+    task_positions: dict[str, tuple[float, float, float]]
+    urdf: Path | None = None
+
+
+def _discovered() -> dict[str, str]:
+    from importlib.metadata import entry_points
+
+    found = dict(BUILTIN)
+    for ep in entry_points(group=GROUP):
+        found[ep.name] = ep.value
+    return found
+
+
+def available_sinks() -> list[str]:
+    return sorted(_discovered())
+
+
+def make_sink(name: str, out_dir: Path, context: SinkContext) -> Sink:
+    table = _discovered()
+    if name not in table:
+        raise SinkError(f"unknown sink {name!r}; known: {', '.join(sorted(table))}")
+    module_name, _, attr = table[name].partition(":")
+    try:
+        factory = getattr(importlib.import_module(module_name), attr)
+    except Exception as exc:  # noqa: BLE001 - any plugin failure is reported by name
+        raise SinkError(f"sink plugin {name!r} ({table[name]}) failed to load: {exc}") from exc
+    return factory(Path(out_dir), context)
+
+
+def _make_mcap(out_dir: Path, ctx: SinkContext) -> Sink:
+    from twin.recorder.mcap_sink import McapSink
+
+    return McapSink(out_dir / "run.mcap", ctx.task_positions)
+
+
+def _make_rerun(out_dir: Path, ctx: SinkContext) -> Sink:
+    from twin.recorder.rerun_sink import RerunSink
+
+    return RerunSink(out_dir / "run.rrd", ctx.run_id, ctx.task_positions, ctx.urdf)

@@ -1,0 +1,200 @@
+"""The twin as a wired diagram of components (in the spirit of Drake's systems framework).
+
+Each component declares its input and output ports and how often it needs a step
+(its rate). :class:`DiagramBuilder` takes the components -- the defaults the twin
+builds, or ones a test or a user injects (a scripted human, a replayed hand track,
+another sink) -- wires them once and checks the wiring: every input fed by exactly
+one output, every port named on a wire declared by its component, and every
+declared output actually provided by the object (an injected human must answer
+``outputs()`` with every field the others read). The master
+(:class:`twin.orchestrator.Twin`) then moves values along these wires, in a fixed
+order per macro step, and asks each component when it next needs a step.
+
+``TWIN_WIRING`` is the twin's diagram; docs/ARCHITECTURE.md draws it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class WiringError(ValueError):
+    """The components do not fit together (one line per problem, joined by '; ')."""
+
+
+@dataclass(frozen=True)
+class ComponentSpec:
+    """What a component promises: its ports, its rate, and a check that an object keeps the promise."""
+
+    name: str
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    rate: str
+    check: Callable[[Any], list[str]] | None = None
+
+
+@dataclass(frozen=True)
+class Wire:
+    src: str  # "component.port" (an output)
+    dst: str  # "component.port" (an input)
+
+
+@dataclass
+class Diagram:
+    specs: dict[str, ComponentSpec]
+    systems: dict[str, Any]
+    wires: list[Wire]
+
+    def feeds(self, dst: str) -> str:
+        """The output port that feeds input ``dst``."""
+        return next(w.src for w in self.wires if w.dst == dst)
+
+    def table(self) -> list[tuple[str, str, str, str]]:
+        """(component, inputs, outputs, rate) rows, for the docs and ``repr``."""
+        return [(s.name, ", ".join(s.inputs), ", ".join(s.outputs), s.rate) for s in self.specs.values()]
+
+
+@dataclass
+class DiagramBuilder:
+    specs: dict[str, ComponentSpec] = field(default_factory=dict)
+    systems: dict[str, Any] = field(default_factory=dict)
+    wires: list[Wire] = field(default_factory=list)
+
+    def add(self, spec: ComponentSpec, system: Any) -> DiagramBuilder:
+        if spec.name in self.specs:
+            raise WiringError(f"component {spec.name!r} added twice")
+        self.specs[spec.name] = spec
+        self.systems[spec.name] = system
+        return self
+
+    def connect(self, src: str, dst: str) -> DiagramBuilder:
+        self.wires.append(Wire(src, dst))
+        return self
+
+    def connect_all(self, wires: Iterable[tuple[str, str]]) -> DiagramBuilder:
+        for src, dst in wires:
+            self.connect(src, dst)
+        return self
+
+    def build(self) -> Diagram:
+        problems: list[str] = []
+
+        def port(ref: str, kind: str) -> None:
+            comp, _, name = ref.partition(".")
+            spec = self.specs.get(comp)
+            if spec is None:
+                problems.append(f"wire names unknown component {comp!r} ({ref})")
+            elif name not in (spec.outputs if kind == "output" else spec.inputs):
+                problems.append(f"{comp} has no {kind} port {name!r}")
+
+        fed: dict[str, int] = {}
+        for w in self.wires:
+            port(w.src, "output")
+            port(w.dst, "input")
+            fed[w.dst] = fed.get(w.dst, 0) + 1
+        for spec in self.specs.values():
+            for name in spec.inputs:
+                n = fed.get(f"{spec.name}.{name}", 0)
+                if n != 1:
+                    problems.append(f"input {spec.name}.{name} is fed by {n} outputs (needs exactly 1)")
+            if spec.check is not None:
+                problems += [f"{spec.name}: {p}" for p in spec.check(self.systems[spec.name])]
+        if problems:
+            raise WiringError("; ".join(problems))
+        return Diagram(dict(self.specs), dict(self.systems), list(self.wires))
+
+
+# -- the twin's components ----------------------------------------------------------------
+
+HUMAN_OUTPUTS = ("hand", "hand_x", "hand_y", "hand_z", "hand_speed_now", "safety_range", "standby_x", "standby_y",
+                 "standby_z", "next_event_s", "state", "tasks_done")
+
+
+def _check_human(obj: Any) -> list[str]:
+    problems = [f"missing {m}()" for m in ("set_inputs", "do_step", "outputs", "outputs_dict", "terminate")
+                if not callable(getattr(obj, m, None))]
+    if not hasattr(obj, "input_version"):
+        problems.append("missing input_version (a counter bumped by set_inputs)")
+    if not problems:
+        out = obj.outputs()
+        problems += [f"outputs() lacks port {p!r}" for p in HUMAN_OUTPUTS if not hasattr(out, p)]
+    return problems
+
+
+def _has(*methods: str) -> Callable[[Any], list[str]]:
+    def check(obj: Any) -> list[str]:
+        return [f"missing {m}" for m in methods if not hasattr(obj, m)]
+    return check
+
+
+def _check_sinks(obj: Any) -> list[str]:
+    need = ("start", "event", "can", "frame", "human", "kpi", "close")
+    return [f"sink {type(s).__name__} lacks {m}()" for s in getattr(obj, "sinks", []) for m in need
+            if not callable(getattr(s, m, None))]
+
+
+SPECS: Mapping[str, ComponentSpec] = {s.name: s for s in (
+    ComponentSpec("human", ("order", "tool_position"), HUMAN_OUTPUTS,
+                  "10 ms while the hand moves; one long doStep over a resting phase, up to next_event_s",
+                  _check_human),
+    ComponentSpec("robot", ("task", "speed_override", "hand"),
+                  ("tcp", "tcp_speed", "joints", "link_poses", "phase", "outcome", "quiescent_until"),
+                  "2 ms substeps while the arm moves or is slowed; quiescent while it holds a pose",
+                  _has("tcp_position", "step", "joint_positions", "link_poses")),
+    ComponentSpec("executor", ("task", "speed_override"), ("phase", "outcome", "quiescent_until"),
+                  "with the robot", _has("start", "step", "quiescent_until", "status", "motion")),
+    ComponentSpec("screwdriver", ("job",), ("job_outcome", "frames"),
+                  "when a frame is due: every 10 ms while a job runs, else the device's idle status "
+                  "and heartbeat (100 ms)", _has("step", "drain_log", "begin_unscrew")),
+    ComponentSpec("safety", ("hand", "hand_speed_now", "safety_range", "tcp", "tcp_speed"),
+                  ("speed_override", "stops", "violations"),
+                  "whenever either position can change; skipped steps are counted, not evaluated",
+                  _has("check")),
+    ComponentSpec("round", ("hand", "tcp", "tasks_done", "outcome"), ("order", "task", "predicted_human"),
+                  "when a worker is free and something changed (a task ended)", _has("decide", "observe")),
+    ComponentSpec("recorder", ("hand", "tcp", "joints", "link_poses", "speed_override", "frames", "phase",
+                               "predicted_human"), (),
+                  "/tf, /scene, /kpi 20 Hz and /human 10 Hz while what they show changes; events as they "
+                  "happen", _check_sinks),
+)}
+
+TWIN_WIRING: tuple[tuple[str, str], ...] = (
+    ("round.order", "human.order"),
+    ("robot.tcp", "human.tool_position"),
+    ("round.task", "robot.task"),
+    ("safety.speed_override", "robot.speed_override"),
+    ("human.hand", "robot.hand"),  # the hand marker in the scene
+    ("round.task", "executor.task"),
+    ("safety.speed_override", "executor.speed_override"),
+    ("executor.phase", "screwdriver.job"),  # the tool action at the task point starts a job
+    ("human.hand", "safety.hand"),
+    ("human.hand_speed_now", "safety.hand_speed_now"),
+    ("human.safety_range", "safety.safety_range"),
+    ("robot.tcp", "safety.tcp"),
+    ("robot.tcp_speed", "safety.tcp_speed"),
+    ("human.hand", "round.hand"),
+    ("robot.tcp", "round.tcp"),
+    ("human.tasks_done", "round.tasks_done"),
+    ("executor.outcome", "round.outcome"),
+    ("human.hand", "recorder.hand"),
+    ("robot.tcp", "recorder.tcp"),
+    ("robot.joints", "recorder.joints"),
+    ("robot.link_poses", "recorder.link_poses"),
+    ("safety.speed_override", "recorder.speed_override"),
+    ("screwdriver.frames", "recorder.frames"),
+    ("executor.phase", "recorder.phase"),
+    ("round.predicted_human", "recorder.predicted_human"),
+)
+
+
+def build_twin_diagram(systems: Mapping[str, Any], extra_wires: Iterable[tuple[str, str]] = (),
+                       extra_specs: Iterable[ComponentSpec] = ()) -> Diagram:
+    """The twin's diagram over ``systems`` (one object per component name in :data:`SPECS`), checked."""
+    b = DiagramBuilder()
+    for spec in (*SPECS.values(), *extra_specs):
+        if spec.name not in systems:
+            raise WiringError(f"component {spec.name!r} missing")
+        b.add(spec, systems[spec.name])
+    return b.connect_all((*TWIN_WIRING, *extra_wires)).build()
