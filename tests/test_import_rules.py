@@ -10,8 +10,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = {
     "planner": {"mujoco", "fmpy", "can", "cantools", "mcap", "mcap_protobuf", "rerun", "pinocchio", "ruckig",
-                "twin", "drivers", "foxglove_schemas_protobuf"},
-    "drivers": {"twin", "planner"},
+                "twin", "drivers", "foxglove_schemas_protobuf", "benchmarks"},
+    "drivers": {"twin", "planner", "benchmarks"},
+    # The product never imports the repository's benchmark scripts (they import it).
+    "twin": {"benchmarks"},
 }
 # torch and opencv only where the predictors live.
 PREDICTOR_ONLY = {"torch", "cv2"}

@@ -119,8 +119,9 @@ def test_same_seed_same_run(toybox_run, tmp_path) -> None:
 
 def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "--scenario", "hdd", "--planner", "greedy-v1",
-                             "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+    # The lock-step master on the largest shipped product: still running when the signal comes.
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "--scenario", "cover16", "--planner",
+                             "greedy-v1", "--lockstep", "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
     while not (out / "run.mcap").exists() and time.time() < deadline:

@@ -1,0 +1,191 @@
+"""One resolved configuration, the registries, and the twin as a checked diagram of replaceable components."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from twin.config import ConfigError, resolve
+from twin.diagram import SPECS, TWIN_WIRING, ComponentSpec, DiagramBuilder, WiringError
+from twin.human_fmu import HumanOutputs
+from twin.orchestrator import Twin, TwinError
+
+
+# -- resolve() ------------------------------------------------------------------------------
+def test_resolve_takes_the_scenario_run_table_and_lets_options_override() -> None:
+    sc, cfg = resolve("hdd")
+    assert (cfg.planner, cfg.predictor, cfg.seed, cfg.macro_step) == \
+        (sc.run.planner, sc.run.predictor, sc.run.seed, sc.run.macro_step)
+    _, cfg = resolve("hdd", planner="rhc-v1", seed=7, horizon=2, predictor="rule-v1")
+    assert (cfg.planner, cfg.seed, cfg.planner_config["horizon"], cfg.predictor) == ("rhc-v1", 7, 2, "rule-v1")
+
+
+@pytest.mark.parametrize("opts, option", [({"horizon": 0}, "--horizon"), ({"bus": "can9"}, "--bus"),
+                                          ({"mode": "both"}, "--mode"), ({"planner": "nope-v9"}, "--planner"),
+                                          ({"predictor": "oracle"}, "--predictor"),
+                                          ({"plan": "/no/such/plan.toml"}, "plan"),
+                                          ({"max_sim_time": -1.0}, "--max-sim-time")])
+def test_resolve_refuses_bad_options_in_one_line(opts, option) -> None:
+    with pytest.raises(ConfigError) as exc:
+        resolve("toybox", **opts)
+    assert option in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_bus_channels_come_from_one_table() -> None:
+    from drivers.screwdriver.bus import DEFAULT_CHANNELS
+
+    _, can = resolve("toybox", bus="socketcan")
+    _, udp = resolve("toybox", bus="udp_multicast")
+    assert can.channel() == DEFAULT_CHANNELS["socketcan"] and udp.channel() == DEFAULT_CHANNELS["udp_multicast"]
+    _, v = resolve("toybox")
+    assert v.channel() != v.channel()  # a private virtual channel per twin: two twins never hear each other
+    _, named = resolve("toybox", channel="mine")
+    assert named.channel() == "mine"
+
+
+def test_lockstep_from_the_environment(monkeypatch) -> None:
+    monkeypatch.setenv("HRC_TWIN_LOCKSTEP", "1")
+    assert resolve("toybox")[1].lockstep and not resolve("toybox", lockstep=False)[1].lockstep
+    monkeypatch.delenv("HRC_TWIN_LOCKSTEP")
+    assert not resolve("toybox")[1].lockstep
+
+
+# -- registries -----------------------------------------------------------------------------
+def test_predictor_and_sink_registries() -> None:
+    from importlib.metadata import entry_points
+
+    from planner.predictor import PredictorError, known_predictors, make_predictor
+    from twin.recorder import SinkError, available_sinks, make_sink
+
+    assert {"none", "rule-v1", "cnn-v1"} <= set(known_predictors())
+    assert {ep.name for ep in entry_points(group="hrc_twin.predictors")} >= {"none", "rule-v1", "cnn-v1"}
+    assert {ep.name for ep in entry_points(group="hrc_twin.sinks")} >= {"mcap", "rerun"}
+    assert {"mcap", "rerun"} <= set(available_sinks())
+    assert type(make_predictor("rule-v1")).__name__ == "RulePredictor"
+    with pytest.raises(PredictorError, match="known: none"):
+        make_predictor("oracle-v0")
+    with pytest.raises(SinkError, match="known: mcap"):
+        make_sink("parquet", None, None)  # type: ignore[arg-type]
+
+
+def test_one_predictor_instance_for_twin_and_planner() -> None:
+    sc, cfg = resolve("toybox", planner="rhc-v1", predictor="rule-v1", logging=False)
+    twin = Twin(sc, cfg)
+    try:
+        assert twin.predictor is not None and twin.planner.predictor is twin.predictor
+    finally:
+        twin._finish(0.0, False, "not run")
+
+
+# -- the diagram ----------------------------------------------------------------------------
+def test_builder_checks_the_wiring() -> None:
+    a = ComponentSpec("a", (), ("x",), "once")
+    b = ComponentSpec("b", ("x", "y"), (), "once")
+    with pytest.raises(WiringError) as exc:
+        DiagramBuilder().add(a, object()).add(b, object()).connect("a.x", "b.x").connect("a.z", "b.x").build()
+    msg = str(exc.value)
+    assert "a has no output port 'z'" in msg and "b.x is fed by 2" in msg and "b.y is fed by 0" in msg
+    # The twin's own wiring feeds every input exactly once.
+    fed = [dst for _, dst in TWIN_WIRING]
+    assert sorted(fed) == sorted(f"{s.name}.{p}" for s in SPECS.values() for p in s.inputs)
+
+
+class ScriptedHuman:
+    """A scripted operator (not the FMU): straight moves at constant speed, the nominal work time, no noise.
+    It offers the ports the diagram asks of a human."""
+
+    def __init__(self, start, speed=0.1, sr=0.15):
+        self.p = list(start)
+        self.speed, self.sr = speed, sr
+        self.t = 0.0
+        self.input_version = 0
+        self.inp = {"command": 0}
+        self.goal = None  # (target, arrive_t)
+        self.work_end = None
+        self.done = 0
+        self.state = 0
+        self.last_cmd = 0
+        self.last_target = None
+        self.v = 0.0
+
+    def set_inputs(self, **kw):
+        self.input_version += 1
+        self.inp.update(kw)
+
+    def do_step(self, t, h):
+        assert abs(t - self.t) < 1e-9
+        cmd = self.inp.get("command", 0)
+        target = tuple(self.inp.get(k, 0.0) for k in ("target_x", "target_y", "target_z"))
+        if cmd in (1, 3) and (self.last_cmd != cmd or target != self.last_target):  # a new order, as the FMU
+            self.goal = (target, t + math.dist(self.p, target) / self.speed, cmd)
+            self.state = 1
+            self.last_target = target
+        self.last_cmd = cmd
+        t_end = t + h
+        self.v = 0.0
+        if self.goal is not None:
+            target, arrive, kind = self.goal
+            if t_end >= arrive:
+                self.p = list(target)
+                self.goal = None
+                if kind == 1:
+                    self.work_end, self.state = arrive + self.inp["work_time"], 2
+                else:
+                    self.state = 0
+            else:
+                f = h / max(arrive - t, h)
+                self.p = [a + (b - a) * f for a, b in zip(self.p, target, strict=True)]
+                self.v = self.speed
+        if self.work_end is not None and t_end >= self.work_end:
+            self.done, self.work_end, self.state = self.done + 1, None, 0
+        self.t = t_end
+
+    def outputs(self):
+        nxt = self.goal[1] if self.goal else self.work_end if self.work_end is not None else 1e30
+        return HumanOutputs(*self.p, self.v, self.sr, *self.p, nxt, self.state, self.done, 0, 0, 0, 0, 0)
+
+    def outputs_dict(self, out=None):
+        return (out or self.outputs())._asdict()
+
+    def terminate(self):
+        pass
+
+
+def test_an_injected_human_runs_the_cell() -> None:
+    sc, cfg = resolve("toybox", logging=False)
+    human = ScriptedHuman(sc.product.cell.human_start)
+    s = Twin(sc, cfg, components={"human": human}).run()
+    assert s["finished"] and s["tasks_done"] == len(sc.product.tasks)
+    assert any(a["worker"] == "human" for a in s["assignments"]) and human.done > 0
+
+
+def test_a_human_without_a_port_is_refused() -> None:
+    class NoEvents(ScriptedHuman):
+        def outputs(self):
+            out = super().outputs()._asdict()
+            out.pop("next_event_s")
+            return type("Out", (), out)()
+
+    sc, cfg = resolve("toybox", logging=False)
+    with pytest.raises(TwinError, match="next_event_s"):
+        Twin(sc, cfg, components={"human": NoEvents(sc.product.cell.human_start)})
+
+
+def test_an_injected_sink_hears_the_run_without_files() -> None:
+    class Collect:
+        def __init__(self):
+            self.frames, self.events, self.closed = [], [], False
+
+        def start(self, meta): pass
+        def event(self, t, record): self.events.append(record.kind)
+        def can(self, frame): pass
+        def frame(self, frame): self.frames.append(frame.t)
+        def human(self, t, outputs): pass
+        def kpi(self, t, values): pass
+        def close(self): self.closed = True
+
+    sink = Collect()
+    sc, cfg = resolve("toybox", logging=False)
+    Twin(sc, cfg, sinks=[sink]).run()
+    assert sink.closed and sink.frames and "task_finished" in sink.events
