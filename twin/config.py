@@ -29,13 +29,17 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from drivers.screwdriver.bus import BUS_KINDS
+from planner.rules import DEFAULT_FAILURE_CAP
+from twin.errors import UsageError
 from twin.safety import SSMConfig
+from twin.watchdog import DEFAULT_TIMEOUT_S
 
 VIRTUAL_PREFIX = "hrc-twin"
 _virtual_ids = itertools.count()
 
 
-class ConfigError(ValueError):
+class ConfigError(UsageError, ValueError):
     """An option that cannot be used; the message is one line naming the option and the problem."""
 
 
@@ -55,11 +59,16 @@ class TwinConfig:
     bus: str = "virtual"
     bus_channel: str | None = None  # None: the bus's default (a private one for a virtual bus)
     external_emulator: bool = False
+    emulator_timeout_s: float = 10.0  # how long to wait for an external emulator's first heartbeat
     # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
     # exactly when the screwdriver emulator runs as its own, real-time process.
     realtime: bool | None = None
     handover_after: int | None = None  # hand a task the robot keeps failing to the human
     ssm: SSMConfig = field(default_factory=SSMConfig)
+    # Liveness (twin.watchdog): simulated seconds without progress before a stall is handled, and the
+    # failures of one (task, worker) pairing after which it is blocked (planner.rules.FailureCap).
+    watchdog_s: float = DEFAULT_TIMEOUT_S
+    failure_cap: int = DEFAULT_FAILURE_CAP
     # Step every component every macro step (the reference the event-driven master is checked against).
     lockstep: bool = False
     # Recorder sinks by registry name (``hrc_twin.sinks``); None: MCAP, plus Rerun when ``rerun``.
@@ -99,8 +108,8 @@ def resolve(scenario, *, planner: str | None = None, plan: str | Path | None = N
         ConfigError: a bad option (one line).
         twin.scenario.ScenarioError: the scenario does not load.
     """
-    from drivers.screwdriver.bus import BUS_KINDS
     from planner.registry import PlannerError, load_class
+    from twin import options as opt
     from twin.scenario import Scenario, load
 
     sc = scenario if isinstance(scenario, Scenario) else load(scenario)
@@ -114,28 +123,25 @@ def resolve(scenario, *, planner: str | None = None, plan: str | Path | None = N
         planner_id = "fixed-plan-v1"
         planner_config["plan"] = str(plan)
     run_table = (sc.raw.get("run") or {}) if isinstance(sc.raw, dict) else {}
+    # The checks are twin.options' (the same line wherever a value came from); they raise UsageError.
     if horizon is None and "horizon" in run_table and "horizon" not in planner_config:
-        horizon = sc.run.horizon
+        horizon = opt.horizon(sc.run.horizon, f"{sc.path}: run.horizon")
     if horizon is not None:
-        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-            raise ConfigError(f"--horizon: must be an integer >= 1, got {horizon!r}")
-        planner_config["horizon"] = horizon
-    if mode not in (None, "parallel", "sequential"):
-        raise ConfigError(f"--mode: expected parallel or sequential, got {mode!r}")
+        planner_config["horizon"] = opt.horizon(horizon)
+    opt.mode(mode)
     bus = bus or "virtual"
     if bus not in BUS_KINDS:
         raise ConfigError(f"--bus: expected {', '.join(BUS_KINDS)}, got {bus!r}")
-    if max_sim_time is not None and not max_sim_time > 0:
-        raise ConfigError(f"--max-sim-time: must be > 0, got {max_sim_time}")
+    if max_sim_time is not None:
+        max_sim_time = opt.max_sim_time(max_sim_time)
+    if seed is not None:
+        seed = opt.seed(seed)
     try:
         load_class(planner_id)  # unknown ids fail here with a clear line
     except PlannerError as exc:
         raise ConfigError(f"--planner: {exc}") from exc
-    from planner.predictor import PredictorError, known_predictors
-
-    predictor_id = predictor or sc.run.predictor
-    if predictor_id not in known_predictors():
-        raise ConfigError(f"--predictor: {PredictorError.unknown(predictor_id)}")
+    predictor_id = opt.predictor(predictor, "--predictor") if predictor else \
+        opt.predictor(sc.run.predictor, f"{sc.path}: run.predictor")
     if lockstep is None:
         lockstep = os.environ.get("HRC_TWIN_LOCKSTEP", "") not in ("", "0")
     cfg = TwinConfig(

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from hrc_errors import UserError
 from planner.domain import Product
 from planner.predictor.base import HumanPredictor, NonePredictor, Prediction, sector_angle, sector_of
 
@@ -24,7 +25,7 @@ BUILTIN: dict[str, str] = {
 KNOWN = tuple(BUILTIN)
 
 
-class PredictorError(ValueError):
+class PredictorError(UserError, ValueError):
     """Unknown predictor id or unusable predictor configuration."""
 
     @staticmethod
