@@ -25,6 +25,13 @@ h = 10 ms). One macro step, in this order:
    planner through ``observe``.
 7. **Record** -- every ``frame_every`` steps a frame goes to the sinks.
 
+**Event-driven.** The list above is one lock-step macro step (``TwinConfig.lockstep``, ``twin run
+--lockstep``: the reference). By default each component is stepped only when it has something to do: a
+resting hand is not stepped (one long ``doStep`` up to the FMU's ``next_event_s``), an arm holding its pose
+has no substeps, CAN frames are exchanged when one is due, and stretches where nothing moves are skipped
+in one go up to the next event (``_quiet_steps``, ``_skip``), never past it: decisions happen at the same
+simulated times as in lock-step. docs/ARCHITECTURE.md draws the components and their rates.
+
 The orchestrator owns every seeded generator (human noise through the FMU's
 ``seed`` parameter, screwdriver breakaway torques, part removal failures,
 the planner's seed), so the same scenario, planner and seed give the same

@@ -8,6 +8,7 @@ import pytest
 
 from twin.config import ConfigError, resolve
 from twin.diagram import SPECS, TWIN_WIRING, ComponentSpec, DiagramBuilder, WiringError
+from twin.errors import UsageError
 from twin.human_fmu import HumanOutputs
 from twin.orchestrator import Twin, TwinError
 
@@ -27,9 +28,13 @@ def test_resolve_takes_the_scenario_run_table_and_lets_options_override() -> Non
                                           ({"plan": "/no/such/plan.toml"}, "plan"),
                                           ({"max_sim_time": -1.0}, "--max-sim-time")])
 def test_resolve_refuses_bad_options_in_one_line(opts, option) -> None:
-    with pytest.raises(ConfigError) as exc:
+    with pytest.raises(UsageError) as exc:  # ConfigError and twin.options' checks are both UsageErrors
         resolve("toybox", **opts)
     assert option in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_config_error_is_a_usage_error() -> None:
+    assert issubclass(ConfigError, UsageError)
 
 
 def test_bus_channels_come_from_one_table() -> None:
