@@ -825,14 +825,18 @@ class Twin:
 
     # -- recording ---------------------------------------------------------------------------
     def _open_logs(self) -> None:
-        if not self.out_dir:
-            return
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self._reserve_summary()
-        if not self.cfg.logging:
+        from twin.recorder import Recorder
+
+        if self.out_dir:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._reserve_summary()
+        if not (self.out_dir and self.cfg.logging):
+            if self._extra_sinks:  # injected sinks hear the run even without files of our own
+                self.recorder = Recorder(list(self._extra_sinks))
+                self.recorder.start(self.metadata())
             return
         from twin.cell.description import URDF
-        from twin.recorder import Recorder, SinkContext, make_sink
+        from twin.recorder import SinkContext, make_sink
 
         ctx = SinkContext(self.run_id, {t.id: t.position for t in self.product.tasks}, URDF)
         # Each sink joins the recorder as soon as it exists, so whatever was opened gets closed.
