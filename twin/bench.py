@@ -32,9 +32,8 @@ def _twin_rtf(scenario: str, logging: bool, rerun: bool, seed: int = 0, planner:
     sc, cfg = resolve(scenario, planner=planner, seed=seed, logging=logging, rerun=rerun, lockstep=lockstep)
     with tempfile.TemporaryDirectory() as tmp:
         twin = Twin(sc, cfg, out_dir=Path(tmp) if logging else None)
-        cpu0 = time.process_time()
         s = twin.run()
-        cpu = time.process_time() - cpu0 - s.get("setup_s", 0.0)
+        cpu = twin.cpu_s  # from the first macro step to the closed logs, like the wall clock of rtf
     # CPU seconds next to the wall clock: on a shared machine they say what the run itself cost.
     return {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"],
             "cpu_s": cpu, "rtf_cpu": s["sim_time_s"] / cpu if cpu > 0 else None, "makespan_s": s["makespan_s"]}

@@ -244,6 +244,7 @@ class Twin:
             # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
             self.setup_s = time.perf_counter() - setup0
             wall0 = time.perf_counter()
+            self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
             reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
@@ -915,6 +916,7 @@ class Twin:
         if getattr(self, "_summary", None) is not None:
             return self._summary
         wall = time.perf_counter() - wall0
+        self.cpu_s = time.process_time() - getattr(self, "_cpu0", time.process_time())
         makespan = getattr(self, "makespan", 0.0) or _clock(self.metrics.steps, self.h)
         summary = self.metrics.summary(
             makespan=makespan, protective_stops=self.monitor.stops,
