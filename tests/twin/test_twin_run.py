@@ -125,7 +125,7 @@ def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
     # The run writes into a temporary sibling (.run.tmp-PID) and moves it into place when it ends.
-    while not list(tmp_path.glob(".run.tmp-*/run.mcap")) and time.time() < deadline:
+    while not list(tmp_path.glob(".run.tmp-*/run.rrd")) and time.time() < deadline:  # both logs open
         time.sleep(0.2)
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)
