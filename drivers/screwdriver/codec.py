@@ -187,10 +187,14 @@ _DIGITS = {  # decimals of each scaled signal, to undo binary float noise after 
 }
 
 
+_INTLIKE = (bool, IntEnum)
+_NUMBER = (int, float)  # a tuple: isinstance against a ``int | float`` union object is several times slower
+
+
 def _check(name: str, values: dict[str, Any]) -> None:
     for sig, lo, hi, unit in _LIMITS[name]:
         v = values[sig]
-        if not isinstance(v, int | float) or (isinstance(v, float) and not math.isfinite(v)):
+        if not isinstance(v, _NUMBER) or (isinstance(v, float) and not math.isfinite(v)):
             raise OutOfRange(f"{name}.{sig}: {v!r} is not a finite number")
         if v < lo or v > hi:
             raise OutOfRange(f"{name}.{sig}: {v:g}{unit} is outside [{lo:g}, {hi:g}]{unit}")
@@ -213,7 +217,7 @@ def _encode_cached(name: str, items: tuple[tuple[str, Any], ...]) -> tuple[int, 
 def _encode_uncached(name: str, values: dict[str, Any]) -> tuple[int, bytes]:
     msg = _MESSAGES[name]
     _check(name, values)
-    ints = {k: int(v) if isinstance(v, bool | IntEnum) else v for k, v in values.items()}
+    ints = {k: int(v) if isinstance(v, _INTLIKE) else v for k, v in values.items()}
     try:
         data = msg.encode(ints, strict=False)  # _check has done what strict=True would, with clearer words
     except cantools.database.EncodeError as exc:  # pragma: no cover - _check catches these first
