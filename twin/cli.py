@@ -86,7 +86,9 @@ def plan_cmd(
     failures: bool = typer.Option(False, "--failures/--no-failures",
                                   help="Draw robot failures from the scenario's chance_of_failure."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    pick: int | None = typer.Option(None, "--pick", help="Front-producing planners: follow plan K of the front."),
+    pick: str | None = typer.Option(None, "--pick",
+                                    help="Front-producing planners: plan K of the front, a plan by content "
+                                         "(e.g. 1R-2H-4R-10H-12H-13H), or a rule: expert (default), balanced."),
     prefer: str | None = typer.Option(None, "--prefer",
                                          help="Front-producing planners: pick by weights, e.g. profit=1,cost=1,time=1."),
     out: Path | None = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),
@@ -94,14 +96,19 @@ def plan_cmd(
     """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
     from planner.evaluator import run_planner
     from planner.registry import load_class
+    from twin import options
 
+    options.seed(seed)
+    if predictor is not None:
+        options.predictor(predictor)
+    if horizon is not None:
+        options.horizon(horizon)
+    options.planner_id(planner)
     sc = _load_scenario(scenario)
     config: dict = {}
     if predictor is not None:
         config["predictor"] = predictor
     if horizon is not None:
-        if horizon < 1:
-            fail(f"--horizon: must be >= 1, got {horizon}")
         config["horizon"] = horizon
     if getattr(load_class(planner), "produces_front", False):
         from twin.front import plan_front
@@ -121,12 +128,21 @@ def plan_cmd(
 
 
 @app.command("planners")
-def planners_cmd() -> None:
-    """List registered planner ids."""
-    from planner.registry import available_planners
+def planners_cmd(as_json: bool = typer.Option(False, "--json", help="Ids with their configuration keys (-P).")) \
+        -> None:
+    """List registered planner ids (with --json: each one's -P keys, type, range, default)."""
+    from planner.config_keys import keys_json, keys_of
+    from planner.registry import available_planners, load_class
 
+    if not as_json:
+        for pid in available_planners():
+            print(pid)
+        return
+    rows = []
     for pid in available_planners():
-        print(pid)
+        cls = load_class(pid)
+        rows.append({"id": pid, "keys": keys_json(keys_of(cls)), "doc": (cls.__doc__ or "").strip().split("\n")[0]})
+    print(json.dumps(rows, indent=2))
 
 
 def _register_command_modules() -> None:
@@ -155,7 +171,9 @@ def main(argv: list[str] | None = None) -> int:
 
     Any other exception is a bug and keeps its traceback.
     """
-    import click
+    # typer vendors its own click (typer._click) and raises its exceptions; plain click is not a dependency of
+    # the package (an install without the ray extra has none).
+    from typer._click.exceptions import ClickException
 
     try:
         rc = app(args=argv, standalone_mode=False)
@@ -167,10 +185,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
         return 130
-    except click.exceptions.Abort:
+    except typer.Abort:
         print("twin: aborted", file=sys.stderr)
         return 130
-    except click.ClickException as exc:  # the CLI library's usage errors (bad option, missing argument)
+    except ClickException as exc:  # the CLI library's usage errors (bad option, missing argument)
         msg = " ".join(exc.format_message().split())
         ctx = getattr(exc, "ctx", None)
         where = f" (see `{ctx.command_path} --help`)" if ctx is not None else ""

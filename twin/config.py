@@ -92,7 +92,7 @@ class TwinConfig:
         return DEFAULT_CHANNELS[self.bus]
 
 
-def resolve(scenario, *, planner: str | None = None, plan: str | Path | None = None,
+def resolve(scenario, *, planner: str | None = None, plan: str | Path | None = None, allow_partial: bool = False,
             predictor: str | None = None, seed: int | None = None, mode: str | None = None,
             horizon: int | None = None, params: dict[str, Any] | None = None, bus: str | None = None,
             channel: str | None = None, external_emulator: bool = False, logging: bool = True,
@@ -122,6 +122,10 @@ def resolve(scenario, *, planner: str | None = None, plan: str | Path | None = N
             raise ConfigError(f"{plan}: plan: no such file")
         planner_id = "fixed-plan-v1"
         planner_config["plan"] = str(plan)
+        if allow_partial:
+            planner_config["allow_partial"] = True
+    elif allow_partial:
+        raise ConfigError("--allow-partial: only with --plan")
     run_table = (sc.raw.get("run") or {}) if isinstance(sc.raw, dict) else {}
     # The checks are twin.options' (the same line wherever a value came from); they raise UsageError.
     if horizon is None and "horizon" in run_table and "horizon" not in planner_config:
@@ -137,9 +141,12 @@ def resolve(scenario, *, planner: str | None = None, plan: str | Path | None = N
     if seed is not None:
         seed = opt.seed(seed)
     try:
-        load_class(planner_id)  # unknown ids fail here with a clear line
+        cls = load_class(planner_id)  # unknown ids fail here with a clear line
     except PlannerError as exc:
         raise ConfigError(f"--planner: {exc}") from exc
+    from planner.config_keys import check_config
+
+    check_config(planner_id, cls, dict(params or {}))  # unknown keys and bad values: one line
     predictor_id = opt.predictor(predictor, "--predictor") if predictor else \
         opt.predictor(sc.run.predictor, f"{sc.path}: run.predictor")
     if lockstep is None:

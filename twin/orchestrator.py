@@ -125,10 +125,16 @@ class Twin:
         if self.predictor is not None:
             pcfg["predictor_instance"] = self.predictor
         self.planner.reset(self.product, pcfg)
-        self._build_components(injected.get("human"))
+        try:
+            self._build_components(injected.get("human"))
+        except BaseException:
+            self._release()  # an interrupt or refusal while building leaves no open bus or FMU behind
+            raise
         self.monitor = SafetyMonitor(config.ssm)
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
+        # Human-on-the-loop (twin.live.Supervision): paces and pauses the loop, gates every decision.
+        self.supervisor = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
         self.diagram = self._wire()
@@ -146,6 +152,18 @@ class Twin:
             return build_twin_diagram(systems)
         except WiringError as exc:
             raise TwinError(f"wiring: {exc}") from exc
+
+    def _release(self) -> None:
+        for name in ("bus", "emu_bus"):
+            bus = getattr(self, name, None)
+            if bus is not None:
+                try:
+                    bus.shutdown()
+                except Exception:  # noqa: BLE001 - best effort on the way out
+                    pass
+        human = getattr(self, "human", None)
+        if human is not None and hasattr(human, "terminate"):
+            human.terminate()
 
     def _build_components(self, human=None) -> None:
         from twin.cell.checks import check_reachability
@@ -204,8 +222,6 @@ class Twin:
     def _await_emulator(self) -> None:
         """An external emulator must be alive before the first step: wait for its heartbeat, or refuse."""
         if self.driver.wait_for_heartbeat(self.cfg.emulator_timeout_s) is None:
-            self.bus.shutdown()
-            self.human.terminate()
             raise EmulatorUnavailable(
                 f"--external-emulator: no heartbeat from the screwdriver emulator on {self.cfg.bus} "
                 f"{self.cfg.bus_channel} within {self.cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
@@ -331,7 +347,10 @@ class Twin:
                 return "blocked" if self.cap.tasks else "finished"
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
-            if self._need_round and self._free_workers() and self.remaining:
+            held = self.supervisor is not None and self.supervisor.tick(self, t)
+            if held:
+                self.override = 0.0  # paused by the supervisor: the robot holds, no round starts
+            if self._need_round and self._free_workers() and self.remaining and not held:
                 self._human_sync(n)  # the FMU reaches t with its old inputs before a decision changes them
                 self._round(t)
             k = 0 if lockstep else self._quiet_steps(n, max_steps)
@@ -365,7 +384,7 @@ class Twin:
         """How many macro steps from ``n`` on change nothing but clocks: the hand rests, the arm holds its
         pose, no task ends and no decision is due. The master skips them in one go and lands on the step
         of the earliest event, so decisions happen at the same simulated times as in lock-step."""
-        if (self.emulator is None or self._robot_result is not None or self._task_event
+        if (self.emulator is None or self.supervisor is not None or self._robot_result is not None or self._task_event
                 or self._stop_reason is not None or not self._human_quiet()):
             return 0
         if self._needs_aside():
@@ -503,7 +522,7 @@ class Twin:
         decision = self.planner.decide(state)
         latency_ms = (time.perf_counter() - wall) * 1e3
         assignments, refused = rules.admit(self.product, state, decision.assignments, blocked=state.blocked)
-        for v in refused:
+        for v in refused + rules.separation_at_start(self.product, state, assignments):
             self._violation(v)
         self._last_refused = refused
         predicted = None
@@ -530,10 +549,23 @@ class Twin:
             "cost": decision.cost, "latency_ms": latency_ms, "predicted_human": predicted,
         })
         self._emit(t, rec)
+        assignments, vetoed = self._supervisor_gate(assignments, state, t)
         for a in assignments:
             self._dispatch(a, t, predicted if a.worker == "human" else None, predicted_dir)
-        # Until something changes (a task ends) there is nothing new to decide.
-        self._need_round = False
+        # Until something changes (a task ends, a veto) there is nothing new to decide.
+        self._need_round = bool(vetoed)
+
+    def _supervisor_gate(self, assignments: list[Assignment], state: CellState,
+                         t: float) -> tuple[list[Assignment], list[Assignment]]:
+        """Pending decision -> supervisor -> (approved or reassigned, vetoed). A vetoed task stays in the pool
+        and the planner hears the veto through ``observe``, as a failure of that worker."""
+        if self.supervisor is None or not assignments:
+            return assignments, []
+        go, vetoed = self.supervisor.gate(self, assignments, state, t)
+        for a in vetoed:
+            self.failures.append(Failure(a.task, a.worker, "vetoed by the supervisor", t))  # type: ignore[arg-type]
+            self.planner.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))  # type: ignore[arg-type]
+        return go, vetoed
 
     def _violation(self, v: Violation, separation: float | None = None) -> None:
         """One typed violation into the summary and the event stream (planner.rules.Violation)."""
@@ -747,7 +779,7 @@ class Twin:
             self.fail_count[tid] = self.fail_count.get(tid, 0) + 1
             self.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))  # type: ignore[arg-type]
             reason = str(detail.get("reason", outcome))
-            self._emit(t, ev.TaskFailed(tid, worker, a.start_s, reason, detail))
+            self._emit(t, ev.TaskFailedRecord(tid, worker, a.start_s, reason, detail))
             self.planner.observe(PlannerTaskFailed(tid, worker, t, reason))  # type: ignore[arg-type]
             pair_blocked, task_blocked = self.cap.failed(tid, worker)
             if task_blocked:
@@ -756,7 +788,7 @@ class Twin:
                 self.remaining.append(tid)
             if pair_blocked:
                 who = None if task_blocked else worker
-                self._emit(t, ev.TaskBlocked(tid, who, self.cap.cap, reason))
+                self._emit(t, ev.TaskBlockedRecord(tid, who, self.cap.cap, reason))
                 self.planner.observe(PlannerTaskBlocked(tid, who, t, self.cap.cap, reason))  # type: ignore[arg-type]
 
     def _standby_reached(self, t: float, hout) -> None:
@@ -839,7 +871,9 @@ class Twin:
         from twin.cell.description import URDF
         from twin.recorder import SinkContext, make_sink
 
-        ctx = SinkContext(self.run_id, {t.id: t.position for t in self.product.tasks}, URDF)
+        ctx = SinkContext(self.run_id, {t.id: t.position for t in self.product.tasks}, URDF,
+                          serve=getattr(self.supervisor, "rerun_serve", None), scenery=self.cell.static_boxes(),
+                          robot_base=self.product.cell.robot_base)
         # Each sink joins the recorder as soon as it exists, so whatever was opened gets closed.
         self.recorder = Recorder(list(self._extra_sinks))
         for name in self.cfg.sink_names():
@@ -883,7 +917,9 @@ class Twin:
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
         return {
-            "scenario": {"name": self.scenario.name, "path": str(self.scenario.path),
+            # The file's name and content hash, never the machine's absolute path.
+            "scenario": {"name": self.scenario.name, "file": self.scenario.path.name,
+                         "sha256": _content_hash(self.scenario),
                          "toml": json.dumps(self.scenario.raw, sort_keys=True),
                          "cell": json.dumps(asdict(self.product.cell), sort_keys=True)},
             "config": {"run_id": self.run_id, **{k: json.dumps(v, sort_keys=True) for k, v in cfg.items()}},
@@ -926,7 +962,9 @@ class Twin:
                    "can_stats": dict(getattr(self.driver, "stats", {}) or {}),
                    "blocked": sorted(rules.blocked_closure(self.product, self.cap.tasks, self.done))
                    if hasattr(self, "cap") else [],
-                   "deadlock": getattr(self, "deadlock", None)},
+                   "deadlock": getattr(self, "deadlock", None),
+                   **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {}),
+                   **(self.supervisor.finish(self) if self.supervisor is not None else {})},
         )
         from twin.runfolder import is_disk_full
 
@@ -967,6 +1005,17 @@ class Twin:
                 self._write_summary(summary)
         self._summary = summary
         return summary
+
+
+def _content_hash(scenario: Scenario) -> str:
+    """SHA-256 of the scenario file's bytes (of its canonical JSON when it came from no file)."""
+    import hashlib
+
+    try:
+        data = Path(scenario.path).read_bytes()
+    except OSError:
+        data = json.dumps(scenario.raw, sort_keys=True).encode()
+    return hashlib.sha256(data).hexdigest()
 
 
 # Violations counted as unsafe assignments in the summary: a task given to a worker that may never do it.

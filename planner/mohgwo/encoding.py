@@ -126,15 +126,19 @@ def decode(model: Model, sequence, execution, robot) -> Wolf:
     placed: set[int] = set()
     pending = sorted(chosen, key=pos.__getitem__)
     while pending:
-        for j in pending:
-            if all(p in placed for p in model.pred_and[j]) and (
-                    not model.pred_or[j] or any(p in placed for p in model.pred_or[j])):
-                order.append(j)
-                placed.add(j)
-                pending.remove(j)
-                break
-        else:  # pragma: no cover - the repair above guarantees a predecessor is always chosen
+        placeable = [j for j in pending if all(p in placed for p in model.pred_and[j]) and (
+            not model.pred_or[j] or any(p in placed for p in model.pred_or[j]))]
+        if not placeable:  # pragma: no cover - the repair above guarantees a predecessor is always chosen
             raise RuntimeError("decoder: no placeable task")
+        j = placeable[0]
+        if model.modules:
+            # 000 Sec. V Case II: while a module is open (started, tasks of it pending), take its tasks first.
+            started = model.modules_started | {model.modules[k] for k in placed}
+            open_ = {model.modules[k] for k in pending if model.modules[k] in started and model.modules[k]}
+            j = next((k for k in placeable if not open_ or not model.modules[k] or model.modules[k] in open_), j)
+        order.append(j)
+        placed.add(j)
+        pending.remove(j)
     new_seq = tuple(order + [j for j in seq if j not in chosen])
     new_exe = tuple(int(j in chosen) for j in range(m))
     # Step 4: allocation (Eq. 11-14).

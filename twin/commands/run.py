@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import typer
@@ -13,6 +14,8 @@ def register(app: typer.Typer) -> None:
         scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
         planner: str | None = typer.Option(None, "--planner", "-p", help="Planner id (default: the scenario's)."),
         plan: Path | None = typer.Option(None, "--plan", help="Execute a plan file (fixed-plan-v1)."),
+        allow_partial: bool = typer.Option(False, "--allow-partial", help="With --plan: run a plan that leaves "
+                                           "tasks undone; the summary says plan_partial and lists them."),
         predictor: str | None = typer.Option(None, "--predictor", help="none, rule-v1 or cnn-v1."),
         seed: int | None = typer.Option(None, "--seed", help="Seed for every random draw of the run."),
         out: Path | None = typer.Option(None, "--out", help="Run folder (default logs/<run-id>/); the only way "
@@ -44,6 +47,19 @@ def register(app: typer.Typer) -> None:
         lockstep: bool = typer.Option(False, "--lockstep",
                                       help="Step every component every 10 ms (the reference for the "
                                            "event-driven master; same decisions, slower)."),
+        live: bool = typer.Option(False, "--live", help="Serve the run live over the Foxglove WebSocket protocol "
+                                                        "(and Rerun gRPC) with supervisor controls."),
+        bind: str = typer.Option("127.0.0.1", "--bind", help="--live: address to serve on (loopback by default)."),
+        port: int = typer.Option(8765, "--port", help="--live: Foxglove WebSocket port (0: any free port)."),
+        speed: float = typer.Option(1.0, "--speed", help="--live: simulated seconds per wall second (0: unpaced)."),
+        supervise: bool = typer.Option(False, "--supervise", help="--live: every decision waits for approval."),
+        supervise_timeout: float = typer.Option(30.0, "--supervise-timeout",
+                                                help="--supervise: wall seconds to wait for a verdict."),
+        supervise_default: str = typer.Option("approve", "--supervise-default",
+                                              help="--supervise: approve or veto when the wait expires."),
+        veto_window: float = typer.Option(0.0, "--veto-window",
+                                          help="--live without --supervise: wall seconds to veto a decision."),
+        rerun_port: int = typer.Option(9876, "--rerun-port", help="--live: Rerun gRPC port for a live viewer (0: off)."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
         from twin import options
@@ -62,11 +78,33 @@ def register(app: typer.Typer) -> None:
             options.predictor(predictor)
         options.max_sim_time(max_sim_time)
         options.emulator_timeout(emulator_timeout)
-        if not watchdog > 0:
-            fail(f"--watchdog: must be > 0 s, got {watchdog}")
+        if not (math.isfinite(watchdog) and watchdog > 0):
+            fail(f"--watchdog: must be a finite number of seconds > 0, got {watchdog}")
         if failure_cap < 1:
             fail(f"--failure-cap: must be >= 1, got {failure_cap}")
-        run_twin(scenario=scenario, planner=planner, plan=plan, predictor=predictor, seed=seed, out=out,
+        live_opts = None
+        if live:
+            from twin.live import LiveOptions
+
+            if not 0 <= port <= 65535:
+                fail(f"--port: expected 0..65535, got {port}")
+            if not 0 <= rerun_port <= 65535:
+                fail(f"--rerun-port: expected 0..65535, got {rerun_port}")
+            if not speed >= 0:
+                fail(f"--speed: expected a number >= 0, got {speed}")
+            if not supervise_timeout > 0:
+                fail(f"--supervise-timeout: expected seconds > 0, got {supervise_timeout}")
+            if supervise_default not in ("approve", "veto"):
+                fail(f"--supervise-default: expected approve or veto, got {supervise_default!r}")
+            if not veto_window >= 0:
+                fail(f"--veto-window: expected seconds >= 0, got {veto_window}")
+            live_opts = LiveOptions(bind=bind, port=port, speed=speed, supervise=supervise,
+                                    timeout_s=supervise_timeout, default_action=supervise_default,
+                                    veto_window_s=veto_window, rerun_port=rerun_port)
+        elif supervise or veto_window:
+            fail("--supervise / --veto-window: need --live")
+        run_twin(live=live_opts, scenario=scenario, planner=planner, plan=plan, allow_partial=allow_partial,
+                 predictor=predictor, seed=seed, out=out,
                  overwrite=overwrite,
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  emulator_timeout=emulator_timeout,

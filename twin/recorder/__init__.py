@@ -100,6 +100,9 @@ class SinkContext:
     run_id: str
     task_positions: dict[str, tuple[float, float, float]]
     urdf: Path | None = None
+    serve: Any = None  # a live run's Rerun server address (twin.live), else None
+    scenery: Any = None  # static boxes of the cell (table, fixture...) for viewers
+    robot_base: Any = None
 
 
 def _discovered() -> dict[str, str]:
@@ -136,4 +139,5 @@ def _make_mcap(out_dir: Path, ctx: SinkContext) -> Sink:
 def _make_rerun(out_dir: Path, ctx: SinkContext) -> Sink:
     from twin.recorder.rerun_sink import RerunSink
 
-    return RerunSink(out_dir / "run.rrd", ctx.run_id, ctx.task_positions, ctx.urdf)
+    return RerunSink(out_dir / "run.rrd", ctx.run_id, ctx.task_positions, ctx.urdf, serve=ctx.serve,
+                     scenery=ctx.scenery, robot_base=ctx.robot_base if ctx.robot_base is not None else (0.0, 0.0, 0.0))
