@@ -121,6 +121,7 @@ class HumanOutputs(NamedTuple):
     standby_x: float
     standby_y: float
     standby_z: float
+    next_event_s: float
     state: int
     tasks_done: int
     standby_direction: int
@@ -140,8 +141,8 @@ class HumanOutputs(NamedTuple):
         return (self.standby_x, self.standby_y, self.standby_z)
 
 
-_REAL_OUTPUTS = HumanOutputs._fields[:8]
-_INTEGER_OUTPUTS = HumanOutputs._fields[8:]
+_REAL_OUTPUTS = HumanOutputs._fields[:9]
+_INTEGER_OUTPUTS = HumanOutputs._fields[9:]
 _N_REAL_OUT = ctypes.c_size_t(len(_REAL_OUTPUTS))
 _N_INT_OUT = ctypes.c_size_t(len(_INTEGER_OUTPUTS))
 _c_double = ctypes.c_double
@@ -285,6 +286,7 @@ class HumanFMU:
         self._initialized = False
         self._states: list[fmi2FMUstate] = []
         self._input_cache: dict[tuple[str, ...], tuple[Any, ...]] = {}
+        self.input_version = 0
         md = _model_description(str(self.path), self.path.stat().st_mtime_ns)
         self.model_description = md
         self._vr: dict[str, int] = {v.name: v.valueReference for v in md.modelVariables}
@@ -436,6 +438,7 @@ class HumanFMU:
         Names are those of ``modelDescription.xml`` (``target_x``, ``command``, ...);
         ``target=(x, y, z)``, ``robot=(x, y, z)`` and ``hint=(x, y)`` are shorthands.
         """
+        self.input_version += 1  # a master that steps lazily learns that an input changed
         key = tuple(named)
         entry = self._input_cache.get(key)
         if entry is None:

@@ -24,7 +24,8 @@ MACRO_STEP_RANGE = (PHYSICS_STEP_S, 0.1)
 MAX_SIM_TIME_S = 7 * 24 * 3600.0
 MAX_SEED = 2**63 - 1
 EMULATOR_TIMEOUT_RANGE = (0.1, 3600.0)
-BUS_KINDS = ("virtual", "udp_multicast", "socketcan")
+from drivers.screwdriver.bus import BUS_KINDS, DEFAULT_CHANNELS  # noqa: E402 - one table of buses and channels
+
 MODES = ("parallel", "sequential")
 
 
@@ -83,10 +84,11 @@ def mode(value: Any, where: str = "--mode") -> str | None:
 
 
 def predictor(value: Any, where: str = "--predictor") -> str:
-    from planner.predictor import KNOWN
+    from planner.predictor import known_predictors
 
-    if value not in KNOWN:
-        fail(f"{where}: unknown predictor {value!r}; known: {', '.join(KNOWN)}")
+    known = known_predictors()  # built-ins and hrc_twin.predictors plugins
+    if value not in known:
+        fail(f"{where}: unknown predictor {value!r}; known: {', '.join(known)}")
     return str(value)
 
 
@@ -105,7 +107,7 @@ def bus(kind: Any, channel: Any, external_emulator: bool = False) -> tuple[str, 
         fail("--external-emulator: the virtual bus lives inside this process, so no other process can reach it; "
              "use --bus udp_multicast or --bus socketcan")
     if channel is None:
-        channel = {"socketcan": "can0", "udp_multicast": "239.74.163.2"}.get(kind)
+        channel = None if kind == "virtual" else DEFAULT_CHANNELS[kind]
     if kind == "udp_multicast":
         try:
             addr = ipaddress.ip_address(str(channel))

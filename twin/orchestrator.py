@@ -25,6 +25,13 @@ h = 10 ms). One macro step, in this order:
    planner through ``observe``.
 7. **Record** -- every ``frame_every`` steps a frame goes to the sinks.
 
+**Event-driven.** The list above is one lock-step macro step (``TwinConfig.lockstep``, ``twin run
+--lockstep``: the reference). By default each component is stepped only when it has something to do: a
+resting hand is not stepped (one long ``doStep`` up to the FMU's ``next_event_s``), an arm holding its pose
+has no substeps, CAN frames are exchanged when one is due, and stretches where nothing moves are skipped
+in one go up to the next event (``_quiet_steps``, ``_skip``), never past it: decisions happen at the same
+simulated times as in lock-step. docs/ARCHITECTURE.md draws the components and their rates.
+
 The orchestrator owns every seeded generator (human noise through the FMU's
 ``seed`` parameter, screwdriver breakaway torques, part removal failures,
 the planner's seed), so the same scenario, planner and seed give the same
@@ -38,7 +45,7 @@ import math
 import signal
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -61,38 +68,11 @@ from planner.registry import make as make_planner
 from planner.rules import Violation, ViolationKind
 from twin import events as ev
 from twin import watchdog as wd
+from twin.config import TwinConfig  # noqa: F401 - re-exported: the twin's configuration
 from twin.errors import UserError
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
-from twin.safety import SafetyMonitor, SSMConfig
+from twin.safety import SafetyMonitor, SSMConfig  # noqa: F401
 from twin.scenario import Scenario
-
-
-@dataclass(frozen=True)
-class TwinConfig:
-    planner: str = "greedy-v1"
-    predictor: str = "none"
-    seed: int = 0
-    planner_config: dict[str, Any] = field(default_factory=dict)
-    macro_step: float = 0.01
-    frame_every: int = 5  # frames (/tf, /scene, Rerun) at 20 Hz
-    human_every: int = 10  # /human at 10 Hz
-    mode: str | None = None  # override the scenario's parallel/sequential
-    logging: bool = True
-    rerun: bool = True
-    max_sim_time: float = 1800.0
-    bus: str = "virtual"
-    bus_channel: str = "hrc-twin-screwdriver"
-    external_emulator: bool = False
-    emulator_timeout_s: float = 10.0  # how long to wait for an external emulator's first heartbeat
-    # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
-    # exactly when the screwdriver emulator runs as its own, real-time process.
-    realtime: bool | None = None
-    handover_after: int | None = None  # hand a task the robot keeps failing to the human
-    ssm: SSMConfig = field(default_factory=SSMConfig)
-    # Liveness (twin.watchdog): simulated seconds without progress before a stall is handled, and the
-    # failures of one (task, worker) pairing after which it is blocked (planner.rules.FailureCap).
-    watchdog_s: float = wd.DEFAULT_TIMEOUT_S
-    failure_cap: int = rules.DEFAULT_FAILURE_CAP
 
 
 class TwinError(UserError):
@@ -115,7 +95,11 @@ class Twin:
     """One co-simulated run. ``run()`` returns the summary; files land in ``out_dir``."""
 
     def __init__(self, scenario: Scenario, config: TwinConfig, out_dir: Path | None = None,
-                 run_id: str | None = None):
+                 run_id: str | None = None, *, components: dict[str, Any] | None = None,
+                 sinks: list[Any] | None = None):
+        """``components`` replaces built-in components by name (``human``, ``planner``, ``predictor``); an
+        injected human must offer the FMU adapter's ports (see ``twin.diagram``). ``sinks`` are extra
+        recorder sinks (objects), next to those ``config.sinks`` names."""
         from twin.scenario import with_cell
 
         if config.mode:
@@ -127,13 +111,23 @@ class Twin:
         self.run_id = run_id or f"{scenario.name}-{config.planner}-s{config.seed}"
         self.out_dir = Path(out_dir) if out_dir else None
         self.rng = np.random.default_rng([config.seed, 0x7417])
-        # Planner and predictor first: a bad plan file or predictor fails before anything is started.
-        self.planner = make_planner(config.planner)
+        injected = dict(components or {})
+        unknown = set(injected) - {"human", "planner", "predictor"}
+        if unknown:
+            raise TwinError(f"components: cannot replace {', '.join(sorted(unknown))} "
+                            "(replaceable: human, planner, predictor)")
+        self._extra_sinks = list(sinks or [])
+        # Predictor and planner first: a bad plan file or predictor fails before anything is started. One
+        # predictor instance serves the planner and the twin's own forecast, so the logged prediction
+        # error describes the predictor the planner used.
+        self.predictor = injected["predictor"] if "predictor" in injected else self._make_predictor()
+        self.planner = injected.get("planner") or make_planner(config.planner)
         pcfg = {"seed": config.seed, "predictor": config.predictor, **config.planner_config}
+        if self.predictor is not None:
+            pcfg["predictor_instance"] = self.predictor
         self.planner.reset(self.product, pcfg)
-        self.predictor = self._make_predictor()
         try:
-            self._build_components()
+            self._build_components(injected.get("human"))
         except BaseException:
             self._release()  # an interrupt or refusal while building leaves no open bus or FMU behind
             raise
@@ -144,8 +138,22 @@ class Twin:
         self.supervisor = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
+        self.diagram = self._wire()
 
     # -- wiring -------------------------------------------------------------------------
+    def _wire(self):
+        """The checked diagram of this run's components (``twin.diagram``); raises TwinError on a misfit."""
+        from twin.diagram import WiringError, build_twin_diagram
+        from twin.recorder import Recorder
+
+        systems = {"human": self.human, "robot": self.cell, "executor": self.executor, "screwdriver": self.driver,
+                   "safety": self.monitor, "round": self.planner,
+                   "recorder": Recorder(self._extra_sinks)}
+        try:
+            return build_twin_diagram(systems)
+        except WiringError as exc:
+            raise TwinError(f"wiring: {exc}") from exc
+
     def _release(self) -> None:
         for name in ("bus", "emu_bus"):
             bus = getattr(self, name, None)
@@ -158,11 +166,10 @@ class Twin:
         if human is not None and hasattr(human, "terminate"):
             human.terminate()
 
-    def _build_components(self) -> None:
+    def _build_components(self, human=None) -> None:
         from twin.cell.checks import check_reachability
         from twin.cell.kinematics import Kinematics
         from twin.cell.scene import Cell
-        from twin.human_fmu import HumanFMU, fmu_path
 
         product = self.product
         self.cell = Cell(product)
@@ -170,12 +177,20 @@ class Twin:
         problems = check_reachability(product, self.kin)
         if problems:
             raise TwinError("; ".join(problems))
-        c = product.cell
-        self.human = HumanFMU(fmu_path(), instance_name="human", parameters={
+        self.human = human if human is not None else self._make_human()
+        self._build_robot()
+        from twin.predictor_data import standby_hint  # the same formula that labels the CNN's training data
+
+        self._standby_hint = standby_hint  # imported at setup (it pulls in the image renderer)
+
+    def _make_human(self):
+        from twin.human_fmu import HumanFMU, fmu_path
+
+        c = self.product.cell
+        return HumanFMU(fmu_path(), instance_name="human", parameters={
             "hand_speed": c.hand_speed, "x0": c.human_start[0], "y0": c.human_start[1], "z0": c.human_start[2],
             "sr1": c.sr1, "sr2": c.sr2, "comfort_distance": c.comfort_distance, "seed": int(self.cfg.seed),
         })
-        self._build_robot()
 
     def _build_robot(self) -> None:
         from twin.cell.task_executor import RobotTaskExecutor
@@ -191,13 +206,14 @@ class Twin:
         if self.cfg.external_emulator and self.cfg.bus == "virtual":
             raise EmulatorUnavailable("--external-emulator: the virtual bus lives inside this process, so no other process "
                             "can reach it; use --bus udp_multicast or --bus socketcan")
-        self.bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
+        channel = self.cfg.channel()
+        self.bus = open_bus(self.cfg.bus, channel)
         self.emulator = None
         self.emu_bus = None
         if not self.cfg.external_emulator:
             from drivers.screwdriver.emulator import ScrewdriverEmulator
 
-            self.emu_bus = open_bus(self.cfg.bus, self.cfg.bus_channel)
+            self.emu_bus = open_bus(self.cfg.bus, channel)
             # Idle status every 100 ms (10 ms while loosening): the same information, a tenth of the frames.
             self.emulator = ScrewdriverEmulator(self.emu_bus, seed=int(self.cfg.seed), idle_status_period_s=0.1)
         self.driver = ScrewdriverDriver(self.bus)
@@ -245,6 +261,7 @@ class Twin:
             # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
             self.setup_s = time.perf_counter() - setup0
             wall0 = time.perf_counter()
+            self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
             reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
@@ -300,11 +317,20 @@ class Twin:
         self._stall_excluded: set[tuple[str, str]] = set()
         self._last_refused: list[Violation] = []
         self._last_stop_distance = 0.0
+        self._robot_result = None
+        lockstep = self.cfg.lockstep
         max_steps = int(round(self.cfg.max_sim_time / h))
         self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
                                       self.cfg.seed, h, product.cell.mode))
         hout = self.human.outputs()
+        self._hout = hout
         self.hand = (hout.hand_x, hout.hand_y, hout.hand_z)
+        self._fmu_t = 0.0  # where the FMU's clock stands (behind t while the hand rests unstepped)
+        self._inputs_seen = -1  # FMU inputs changed since its last step: it must be stepped
+        self._tx_seen = self.driver.tx_count if hasattr(self.driver, "tx_count") else -1
+        self._status = None  # the safety monitor's last answer
+        self._frame_dirty = True  # something the frames show changed since the last frame
+        self._human_logged = None  # the FMU outputs last written to /human
         estimate = self._estimate_s
         next_progress = 0
         n = 0
@@ -328,14 +354,138 @@ class Twin:
             if held:
                 self.override = 0.0  # paused by the supervisor: the robot holds, no round starts
             if self._need_round and self._free_workers() and self.remaining and not held:
+                self._human_sync(n)  # the FMU reaches t with its old inputs before a decision changes them
                 self._round(t)
-            self._step(n)
-            n += 1
+            k = 0 if lockstep else self._quiet_steps(n, max_steps)
+            if k:
+                self._skip(n, k)
+                n += k
+            else:
+                self._step(n)
+                n += 1
             if self._stop_reason is not None:
                 return self._stop_reason
             if progress is not None and n >= next_progress:
                 progress(n * h, estimate)
                 next_progress = n + int(round(1.0 / h))
+
+    # -- event-driven stepping ---------------------------------------------------------
+    def _event_step(self, t_event: float, n: int) -> int:
+        """The first macro step (from ``n`` on) whose end reaches ``t_event``: a lower bound by 1e-6 of a
+        step, so rounding can only make the master look one step early, never step past the event."""
+        if not math.isfinite(t_event) or t_event > 1e29:
+            return 1 << 62
+        return max(n, int(math.ceil(t_event / self.h - 1e-6)) - 1)
+
+    def _human_quiet(self) -> bool:
+        """The hand rests (working or standing by) and no input changed since the FMU's last step."""
+        hout = self._hout
+        return (hout.hand_speed_now == 0.0 and hout.state in (0, 2)
+                and self.human.input_version == self._inputs_seen)
+
+    def _quiet_steps(self, n: int, max_steps: int) -> int:
+        """How many macro steps from ``n`` on change nothing but clocks: the hand rests, the arm holds its
+        pose, no task ends and no decision is due. The master skips them in one go and lands on the step
+        of the earliest event, so decisions happen at the same simulated times as in lock-step."""
+        if (self.emulator is None or self.supervisor is not None or self._robot_result is not None or self._task_event
+                or self._stop_reason is not None or not self._human_quiet()):
+            return 0
+        if self._needs_aside():
+            return 0
+        until = self.executor.quiescent_until(self.override)
+        if until is None:
+            return 0
+        # The watchdog's deadline is an event too: the step where a stall would be seen is a normal one.
+        stall = self._event_step(self.watchdog.since + self.watchdog.timeout_s - 1e-6, n) - 1
+        end = min(self._event_step(until, n), self._event_step(self._hout.next_event_s, n), stall, max_steps)
+        return max(0, end - n)
+
+    def _skip(self, n: int, k: int) -> None:
+        """Macro steps ``n .. n + k - 1`` in one go: the monitor and the KPIs see k steps of an unchanged
+        cell, the CAN link exchanges the frames due meanwhile, the recorder writes one frame if the last
+        change is not on record yet."""
+        h = self.h
+        t1 = _clock(n + 1, h)
+        hout = self._hout
+        tcp = self.cell.tcp_position()
+        v_r = float(self.follower.tcp_speed()) if self.executor.status.busy else 0.0
+        sep = float(math.dist(self.hand, tuple(tcp)))
+        status = self._safety(t1, sep, hout, v_r)
+        if k > 1 and status.stopped:
+            self.monitor.time_in_stop_steps += k - 1
+        idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
+        self.metrics.step_many(k, sep, hout.safety_range, idle)
+        # Liveness: nothing moves and no task starts or ends in these steps; the watchdog sees the first
+        # (it may re-anchor there, as in lock-step) and its deadline lies beyond the last (_quiet_steps).
+        self.watchdog.step(t1, self.hand, tuple(float(x) for x in tcp), False)
+        frames = self._can_due_between(n, n + k)
+        if self.recorder is not None:
+            for f in frames:
+                self.recorder.can(f)
+            fe = self.cfg.frame_every
+            first = ((n + 1 + fe - 1) // fe) * fe  # first frame step in (n, n + k]
+            if self._frame_dirty and first <= n + k:
+                self._record_frame(_clock(first, h), hout, tcp, v_r, status)
+                self._frame_dirty = False
+            he = self.cfg.human_every
+            first = ((n + 1 + he - 1) // he) * he
+            if first <= n + k and hout != self._human_logged:
+                self.recorder.human(_clock(first, h), self.human.outputs_dict(hout))
+                self._human_logged = hout
+
+    def _can_due_between(self, n: int, n_end: int) -> list[ev.CanFrame]:
+        """Exchange CAN frames at the ends of steps ``n .. n_end - 1`` where the device has a frame due
+        (its idle status and heartbeat), as lock-step would at every step end."""
+        from drivers.screwdriver.emulator import TICK_S
+
+        em = self.emulator
+        h = self.h
+        frames: list[ev.CanFrame] = []
+        for _ in range(10000):
+            d = em.next_due_tick()
+            m = max(n + 1, int(math.ceil(d * TICK_S / h - 1e-6)))
+            while int(_clock(m, h) / TICK_S + 1e-6) < d:
+                m += 1
+            if m > n_end:
+                break
+            frames += self._can_exchange(_clock(m, h))
+        return frames
+
+    def _human_sync(self, n: int) -> None:
+        """Bring the FMU to ``t_n`` with the inputs it has (one long step over a resting hand)."""
+        t = _clock(n, self.h)
+        if self._fmu_t < t:
+            tcp0 = self.cell.tcp_position()
+            self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
+            self.human.do_step(self._fmu_t, t - self._fmu_t)
+            self._fmu_t = t
+
+    def _human_step(self, n: int):
+        """The FMU over step ``n``, seeing the tool where it is at ``t``; a resting hand whose phase does
+        not end in this step is not stepped (the FMU is exact whatever the step size, fmus/README.md)."""
+        if (not self.cfg.lockstep and self._human_quiet()
+                and n < self._event_step(self._hout.next_event_s, n)):
+            return self._hout
+        self._human_sync(n)
+        h = self.h
+        t = _clock(n, h)
+        tcp0 = self.cell.tcp_position()
+        self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
+        self.human.do_step(t, h)
+        self._fmu_t = _clock(n + 1, h)
+        self._inputs_seen = self.human.input_version
+        self._hout = self.human.outputs()
+        return self._hout
+
+    def _can_due(self, t: float) -> bool:
+        """Lock-step exchanges every step; otherwise only when the driver has a job or sent a frame, or the
+        device has a frame due at ``t`` (an emulator in another process is always polled)."""
+        if self.cfg.lockstep or self.emulator is None:
+            return True
+        from drivers.screwdriver.emulator import TICK_S
+
+        return (self.driver.exchange_due(self._tx_seen)
+                or self.emulator.next_due_tick() <= int(t / TICK_S + 1e-6))
 
     def _free_workers(self) -> list[str]:
         free = [w for w in ("human", "robot") if self.active[w] is None]
@@ -439,41 +589,27 @@ class Twin:
 
     def _hint(self, task: Task) -> tuple[float, float]:
         """000 Sec. III-A Case II: unit vector from the task toward the mean of the unfinished tasks."""
-        from twin.predictor_data import standby_hint  # the same formula that labels the CNN's training data
-
         others = [self.product.task(tid).position[:2] for tid in self.remaining if tid != task.id]
-        return standby_hint(np.asarray(task.position[:2]), np.asarray(others).reshape(-1, 2))
+        return self._standby_hint(np.asarray(task.position[:2]), np.asarray(others).reshape(-1, 2))
 
     # -- one macro step -----------------------------------------------------------------
     def _step(self, n: int) -> None:
         h = self.h
-        t = _clock(n, h)
         t1 = _clock(n + 1, h)
-        tcp0 = self.cell.tcp_position()
         # 2. human, seeing the tool where it is at t (one step old at t + h).
-        self.human.set_inputs(robot_x=float(tcp0[0]), robot_y=float(tcp0[1]), robot_z=float(tcp0[2]))
-        self.human.do_step(t, h)
-        hout = self.human.outputs()
+        hout = self._human_step(n)
         hand = (hout.hand_x, hout.hand_y, hout.hand_z)
         moved = math.dist(hand, self.hand)
         self.hand = hand
         self.cell.set_hand(np.asarray(hand), hout.safety_range)
         # 3.-4. robot substeps with last step's override, then the CAN exchange at t + h.
         robot_outcome = self._robot_advance(n, self.override)
-        new_frames = self._can_exchange(t1)
+        new_frames = self._can_exchange(t1) if self._can_due(t1) else []
         tcp = self.cell.tcp_position()
         v_r = float(self.follower.tcp_speed()) if self.executor.status.busy else 0.0
         # 5. safety
         sep = float(math.dist(hand, tuple(tcp)))
-        status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
-                                    robot_active=self.active["robot"] is not None)
-        self.override = status.override
-        if status.stop_started or status.stop_ended:
-            self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
-        self._last_stop_distance = status.stop_distance
-        for v in status.violations:
-            robot_task = self.active["robot"].task.id if self.active["robot"] is not None else None
-            self._violation(Violation(ViolationKind.SSM, t1, robot_task, "robot", v), sep)
+        status = self._safety(t1, sep, hout, v_r)
         idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
         self.metrics.step(sep, hout.safety_range, idle, moved)
         self._clear_the_way(hout)
@@ -491,18 +627,16 @@ class Twin:
             outcome, detail = robot_outcome
             self._end_task("robot", t1, outcome, detail)
         # 7. record
+        self._frame_dirty = True
         if self.recorder is not None:
             for f in new_frames:
                 self.recorder.can(f)
             if (n + 1) % self.cfg.frame_every == 0:
-                self.recorder.frame(self._frame(t1, hout, tcp, v_r, status))
-                self.recorder.kpi(t1, {"separation_m": sep, "protective_distance_m": status.protective_distance,
-                                       "stop_distance_m": status.stop_distance,
-                                       "safety_range_m": hout.safety_range, "speed_override": status.override,
-                                       "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
-                                       "stopped": status.stopped})
-            if (n + 1) % self.cfg.human_every == 0:
+                self._record_frame(t1, hout, tcp, v_r, status)
+                self._frame_dirty = False
+            if (n + 1) % self.cfg.human_every == 0 and (self.cfg.lockstep or hout != self._human_logged):
                 self.recorder.human(t1, self.human.outputs_dict(hout))
+                self._human_logged = hout
         # 8. liveness (twin.watchdog)
         if self.watchdog.step(t1, hand, tuple(float(x) for x in tcp), self._task_event):
             self._on_stall(t1, sep, status)
@@ -510,6 +644,50 @@ class Twin:
             self.ladder.clear()
             self._stall_excluded.clear()
         self._task_event = False
+
+    def _safety(self, t1: float, sep: float, hout, v_r: float):
+        status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
+                                    robot_active=self.active["robot"] is not None)
+        self.override = status.override
+        self._status = status
+        if status.stop_started or status.stop_ended:
+            self._emit(t1, ev.ProtectiveStop(status.stopped, sep, status.stop_distance))
+        self._last_stop_distance = status.stop_distance
+        for v in status.violations:
+            robot_task = self.active["robot"].task.id if self.active["robot"] is not None else None
+            self._violation(Violation(ViolationKind.SSM, t1, robot_task, "robot", v), sep)
+        return status
+
+    def _record_frame(self, t1: float, hout, tcp, v_r: float, status) -> None:
+        self.recorder.frame(self._frame(t1, hout, tcp, v_r, status))
+        self.recorder.kpi(t1, {"separation_m": status.separation, "protective_distance_m": status.protective_distance,
+                               "stop_distance_m": status.stop_distance,
+                               "safety_range_m": hout.safety_range, "speed_override": status.override,
+                               "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
+                               "stopped": status.stopped})
+
+    def _needs_aside(self) -> bool:
+        """An idle operator stands in the robot's way (see ``_clear_the_way``): a step-aside is due."""
+        return self._aside_target() is not None
+
+    def _aside_target(self, attempt: int | None = None):
+        """``(aside, k, clear, tool)`` for a step-aside the operator should make now, else None (no side effect)."""
+        a = self.active["robot"]
+        if a is None or self.active["human"] is not None:
+            return None
+        if attempt is None and self._aside_for is not None and self._aside_for[0] == a.task.id:
+            return None
+        p = a.task.position
+        tool = tuple(float(x) for x in self.cell.tcp_position())
+        c = self.monitor.config
+        clear = max(self.product.cell.sr2 + c.uncertainty, self._last_stop_distance) + c.resume_margin + c.slow_band / 2
+        if attempt is None and wd.distance_to_segment(self.hand, tool, p) >= clear:
+            return None
+        k = self._aside_attempt if attempt is None else attempt
+        aside = wd.aside_point(self.hand, tool, p, clear * 1.05, k, fallback=self.product.cell.human_start)
+        if aside is None:
+            return None
+        return aside, k, clear, tool
 
     def _clear_the_way(self, hout, *, attempt: int | None = None) -> bool:
         """An idle operator standing in the robot's way steps aside (FMU command 3).
@@ -522,21 +700,12 @@ class Twin:
         the monitor's margins (twin.watchdog.aside_point). ``attempt`` (from the
         watchdog, after a stall) asks for another direction. True when sent.
         """
+        target = self._aside_target(attempt)
+        if target is None:
+            return False
+        aside, k, clear, tool = target
         a = self.active["robot"]
-        if a is None or self.active["human"] is not None:
-            return False
-        if attempt is None and self._aside_for is not None and self._aside_for[0] == a.task.id:
-            return False
-        p = a.task.position
-        tool = tuple(float(x) for x in self.cell.tcp_position())
-        c = self.monitor.config
-        clear = max(self.product.cell.sr2 + c.uncertainty, self._last_stop_distance) + c.resume_margin + c.slow_band / 2
-        if attempt is None and wd.distance_to_segment(self.hand, tool, p) >= clear:
-            return False
-        k = self._aside_attempt if attempt is None else attempt
-        aside = wd.aside_point(self.hand, tool, p, clear * 1.05, k, fallback=self.product.cell.human_start)
-        if aside is None:
-            return False
+        self._human_sync(self.metrics.steps)  # the FMU reaches t + h with its old inputs first
         self.human.set_inputs(target_x=aside[0], target_y=aside[1], target_z=aside[2], command=3)
         self._aside_for = (a.task.id, k)
         self._emit(_clock(self.metrics.steps, self.h), ev.Message(
@@ -641,11 +810,19 @@ class Twin:
             self._robot_result = status.outcome
 
     def _robot_advance(self, n: int, override: float):
-        """MuJoCo substeps of one macro step; returns (outcome, detail) when the robot task ended."""
-        result = getattr(self, "_robot_result", None)
+        """MuJoCo substeps of one macro step; returns (outcome, detail) when the robot task ended.
+
+        Lock-step runs the physics every step. Otherwise an arm that holds its pose (no task, or a timed
+        tool action under a steady override) is quiescent: its physics state stays exactly as it is, no
+        substeps, until the step in which the tool action ends."""
+        result = self._robot_result
         self._robot_result = None
         sub = int(round(self.h / self.cell.timestep))
         was_busy = self.executor.status.busy
+        if not self.cfg.lockstep and result is None:
+            until = self.executor.quiescent_until(override)
+            if until is not None and n < self._event_step(until, n):
+                return None
         if not was_busy:
             # The arm holds its last reference: nothing for the controller to do, physics only.
             self.cell.step(sub)
@@ -668,33 +845,35 @@ class Twin:
         if self.emulator is not None:
             self.emulator.step(t)
         self.driver.step(t)
+        self._tx_seen = getattr(self.driver, "tx_count", -1)
         frames = self.driver.drain_log()
         self.metrics.can_frames += len(frames)
+        if self.recorder is None:  # decoded only for the log
+            return []
         return [ev.CanFrame(f.t, f.arbitration_id, f.data, f.direction, f.name, f.signals) for f in frames]
 
     # -- recording ---------------------------------------------------------------------------
     def _open_logs(self) -> None:
-        if not self.out_dir:
-            return
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        self._reserve_summary()
-        if not self.cfg.logging:
+        from twin.recorder import Recorder
+
+        if self.out_dir:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._reserve_summary()
+        if not (self.out_dir and self.cfg.logging):
+            if self._extra_sinks:  # injected sinks hear the run even without files of our own
+                self.recorder = Recorder(list(self._extra_sinks))
+                self.recorder.start(self.metadata())
             return
         from twin.cell.description import URDF
-        from twin.recorder import Recorder
-        from twin.recorder.mcap_sink import McapSink
+        from twin.recorder import SinkContext, make_sink
 
-        positions = {t.id: t.position for t in self.product.tasks}
+        ctx = SinkContext(self.run_id, {t.id: t.position for t in self.product.tasks}, URDF,
+                          serve=getattr(self.supervisor, "rerun_serve", None), scenery=self.cell.static_boxes(),
+                          robot_base=self.product.cell.robot_base)
         # Each sink joins the recorder as soon as it exists, so whatever was opened gets closed.
-        self.recorder = Recorder([])
-        self.recorder.sinks.append(McapSink(self.out_dir / "run.mcap", positions))
-        if self.cfg.rerun:
-            from twin.recorder.rerun_sink import RerunSink
-
-            self.recorder.sinks.append(RerunSink(self.out_dir / "run.rrd", self.run_id, positions, URDF,
-                                                 serve=getattr(self.supervisor, "rerun_serve", None),
-                                                 scenery=self.cell.static_boxes(),
-                                                 robot_base=self.product.cell.robot_base))
+        self.recorder = Recorder(list(self._extra_sinks))
+        for name in self.cfg.sink_names():
+            self.recorder.sinks.append(make_sink(name, self.out_dir, ctx))
         self.can_log = self.driver.open_log(self.out_dir / "can.log") if hasattr(self.driver, "open_log") else None
         self.recorder.start(self.metadata())
 
@@ -769,6 +948,7 @@ class Twin:
         if getattr(self, "_summary", None) is not None:
             return self._summary
         wall = time.perf_counter() - wall0
+        self.cpu_s = time.process_time() - getattr(self, "_cpu0", time.process_time())
         makespan = getattr(self, "makespan", 0.0) or _clock(self.metrics.steps, self.h)
         summary = self.metrics.summary(
             makespan=makespan, protective_stops=self.monitor.stops,

@@ -29,44 +29,16 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return out
 
 
-def resolve_config(scenario: str, *, planner=None, plan=None, allow_partial=False, predictor=None, seed=None,
-                   mode=None, horizon=None, params=None, bus="virtual", channel=None, external_emulator=False,
-                   emulator_timeout=10.0, logging=True, rerun=True, max_sim_time=1800.0, watchdog_s=30.0,
-                   failure_cap=3):
-    from twin import options
-    from twin.errors import fail
-    from twin.orchestrator import TwinConfig
-    from twin.scenario import load
+def resolve_config(scenario: str, *, emulator_timeout=None, watchdog_s=None, failure_cap=None, **options):
+    """``twin.config.resolve`` for the command line (a bad option: one line, exit 2, as ConfigError is a
+    UsageError); the CLI's own names for the liveness and emulator options map onto TwinConfig fields."""
+    from twin.config import resolve
 
-    sc = load(scenario)
-    planner_config: dict[str, Any] = dict(params or {})
-    planner_id = planner or sc.run.planner
-    if plan is not None:
-        if not Path(plan).is_file():
-            fail(f"{plan}: plan: no such file")
-        planner_id = "fixed-plan-v1"
-        planner_config["plan"] = str(plan)
-        if allow_partial:
-            planner_config["allow_partial"] = True
-    elif allow_partial:
-        fail("--allow-partial: only with --plan")
-    if horizon is not None:
-        planner_config["horizon"] = horizon
-    from planner.config_keys import check_config
-    from planner.registry import load_class
+    extra = {k: v for k, v in (("emulator_timeout_s", emulator_timeout), ("watchdog_s", watchdog_s),
+                               ("failure_cap", failure_cap)) if v is not None}
+    return resolve(scenario, **options, **extra)
 
-    check_config(planner_id, load_class(planner_id), dict(params or {}))  # unknown ids, keys, values: one line
-    options.predictor(predictor or sc.run.predictor, "--predictor" if predictor else f"{sc.path}: run.predictor")
-    cfg = TwinConfig(
-        planner=planner_id, predictor=predictor or sc.run.predictor,
-        seed=sc.run.seed if seed is None else seed, planner_config=planner_config,
-        macro_step=sc.run.macro_step, mode=mode, logging=logging, rerun=rerun, max_sim_time=max_sim_time,
-        bus=bus, bus_channel=channel or ("239.74.163.2" if bus == "udp_multicast" else
-                                         "can0" if bus == "socketcan" else "hrc-twin-screwdriver"),
-        external_emulator=external_emulator, emulator_timeout_s=emulator_timeout,
-        watchdog_s=watchdog_s, failure_cap=failure_cap,
-    )
-    return sc, cfg
+
 
 
 def run_twin(scenario: str, *, out=None, quiet=False, overwrite=False, live=None, **kw) -> dict[str, Any]:

@@ -72,6 +72,10 @@ class PartRemoval:
         self.end = t + task.robot_time
         self.fail, self.p = draw_failure(task, self.rng)  # 003 Sec. 4.4, the rule book's draw
 
+    def quiet_until(self) -> float | None:
+        """Nothing happens before the removal time is up (the executor may hold the arm without stepping)."""
+        return None if self.end is None else self.end - 1e-9
+
     def step(self, t: float) -> TaskOutcome | None:
         if self.end is None or t < self.end - 1e-9:
             return None

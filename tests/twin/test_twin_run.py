@@ -119,12 +119,13 @@ def test_same_seed_same_run(toybox_run, tmp_path) -> None:
 
 def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "--scenario", "hdd", "--planner", "greedy-v1",
-                             "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+    # The lock-step master on the largest shipped product: still running when the signal comes.
+    proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "--scenario", "cover16", "--planner",
+                             "greedy-v1", "--lockstep", "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
     # The run writes into a temporary sibling (.run.tmp-PID) and moves it into place when it ends.
-    while not list(tmp_path.glob(".run.tmp-*/run.mcap")) and time.time() < deadline:
+    while not list(tmp_path.glob(".run.tmp-*/run.rrd")) and time.time() < deadline:  # both logs open
         time.sleep(0.2)
     time.sleep(2.0)
     proc.send_signal(signal.SIGINT)

@@ -50,6 +50,7 @@ moves the tip faster than the cap (a test samples it densely).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from typing import Literal
 
@@ -189,6 +190,13 @@ class JointMotion:
     def last(self) -> MotionSample:
         return self._last
 
+    def holding(self, override: float = 1.0) -> bool:
+        """The arm rests at its goal and the trajectory clock already runs at ``override``: ``update``
+        would return the same sample and leave every state as it is (an event-driven master may skip it)."""
+        target = float(min(max(override, 0.0), 1.0))
+        return ((not self._planned or self._last.finished) and self._clock_in.current_velocity[0] == target
+                and self._clock_in.current_acceleration[0] == 0.0)
+
     def tcp_speed(self) -> float:
         """Commanded TCP speed of the last sample, m/s (for the safety monitor)."""
         return float(np.linalg.norm(self.kin.tcp_velocity(self._last.q, self._last.qd)))
@@ -297,8 +305,8 @@ class JointMotion:
             return np.asarray(pos), np.asarray(vel), np.asarray(acc)
         (sig,), (sig_d,), (sig_dd,) = self._traj1.at_time(s)
         sig = min(max(sig, 0.0), 1.0)
-        q1, q2 = self._spline(sig, 1), self._spline(sig, 2)
-        return self._spline(sig), q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
+        q0, q1, q2 = _cubic_at(self._spline, sig)
+        return q0, q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
 
     # --- online ---------------------------------------------------------------------
 
@@ -323,3 +331,15 @@ class JointMotion:
         self._s = s
         self._last = MotionSample(q, qd, qdd, s, r, finished)
         return self._last
+
+
+def _cubic_at(spline: CubicSpline, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Value, first and second derivative of a cubic ``spline`` at ``x`` inside its breakpoints: the
+    piecewise polynomial evaluated directly (scipy's call costs ~10 us each, three per control cycle)."""
+    bp = spline.x
+    i = min(max(bisect.bisect_right(bp, x) - 1, 0), len(bp) - 2)
+    dx = float(x - bp[i])
+    d2 = dx * dx
+    basis = np.array([[d2 * dx, d2, dx, 1.0], [3.0 * d2, 2.0 * dx, 1.0, 0.0], [6.0 * dx, 2.0, 0.0, 0.0]])
+    out = basis @ spline.c[:, i]
+    return out[0], out[1], out[2]

@@ -44,6 +44,9 @@ def register(app: typer.Typer) -> None:
         failure_cap: int = typer.Option(3, "--failure-cap",
                                         help="Failures of one task by one worker before that pairing is blocked."),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="No progress bar."),
+        lockstep: bool = typer.Option(False, "--lockstep",
+                                      help="Step every component every 10 ms (the reference for the "
+                                           "event-driven master; same decisions, slower)."),
         live: bool = typer.Option(False, "--live", help="Serve the run live over the Foxglove WebSocket protocol "
                                                         "(and Rerun gRPC) with supervisor controls."),
         bind: str = typer.Option("127.0.0.1", "--bind", help="--live: address to serve on (loopback by default)."),
@@ -106,4 +109,4 @@ def register(app: typer.Typer) -> None:
                  mode=mode, horizon=horizon, params=parse_params(param), bus=bus, channel=channel, external_emulator=external_emulator,
                  emulator_timeout=emulator_timeout,
                  logging=not no_log, rerun=not no_rerun, max_sim_time=max_sim_time, quiet=quiet,
-                 watchdog_s=watchdog, failure_cap=failure_cap)
+                 watchdog_s=watchdog, failure_cap=failure_cap, lockstep=lockstep or None)
