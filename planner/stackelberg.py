@@ -132,6 +132,8 @@ class Game:
     u_h_nongame: np.ndarray
     admissible: np.ndarray
     distance: np.ndarray
+    # (i, j) pairs the cell's rules forbid whatever the distance: one task, one worker; AND/OR alternatives.
+    exclusive: np.ndarray | None = None
 
 
 def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
@@ -174,6 +176,7 @@ class Geometry:
     admissible: np.ndarray
     progress: np.ndarray
     admissible_progress: np.ndarray
+    exclusive: np.ndarray | None = None
 
     def game(self, w_h: np.ndarray, w_c: np.ndarray, *, allow_idle: bool = True) -> Game:
         """Weighted utilities, 001 Eq. (8), (11), (21)."""
@@ -181,7 +184,7 @@ class Geometry:
         u_h = u_h_ng + w_h[3] * self.penalty                                                     # Eq. (8)
         u_c = w_c[0] * self.u_safety + (w_c[1] * self.c_eff + w_c[2] * self.c_state)[None, :]    # Eq. (11)
         ok = self.admissible if allow_idle else self.admissible_progress
-        return Game(self.human, self.cobot, u_h, u_c, u_h_ng, ok, self.distance)
+        return Game(self.human, self.cobot, u_h, u_c, u_h_ng, ok, self.distance, self.exclusive)
 
     def solve(self, w_h: np.ndarray, w_c: np.ndarray, *, allow_idle: bool = True) -> tuple[int, int, float, float]:
         """``stackelberg(self.game(...))`` without building the full U_h matrix: (i', j', U_h, U_c).
@@ -237,20 +240,22 @@ def build_geometry(
     else:
         ok = np.ones(d.shape, dtype=bool)
     cobot_tasks = {a.task: j for j, a in enumerate(cobot) if a.kind == "task"}
+    excl = np.zeros(d.shape, dtype=bool)
     for i, a in enumerate(human):
         if a.kind == "task" and a.task in cobot_tasks:
-            ok[i, cobot_tasks[a.task]] = False                        # one task, one worker
+            excl[i, cobot_tasks[a.task]] = True                       # one task, one worker
         if conflict is not None and a.kind == "task":
             for t, j in cobot_tasks.items():
                 if conflict(a.task, t):
-                    ok[i, j] = False                                  # 002 Eq. (16): not both alternatives
+                    excl[i, j] = True                                 # 002 Eq. (16): not both alternatives
+    ok &= ~excl
     if sequential:
         one = task_h[:, None] ^ task_c[None, :]
         ok &= one & ~(task_h[:, None] & works_c[None, :]) & ~(works_h[:, None] & task_c[None, :])
     progress = (task_h | works_h)[:, None] | (task_c | works_c)[None, :]
     ok_progress = ok & progress if np.any(ok & progress) else ok
     return Geometry(tuple(human), tuple(cobot), d, u_safety, h_eff, c_eff, s_h, s_c, penalty, ok, progress,
-                    ok_progress)
+                    ok_progress, excl)
 
 
 def build_game(
@@ -297,7 +302,11 @@ def nongame(game: Game, *, sequential: bool = False, idle_cell: bool = False) ->
     uc = np.where(ok, game.u_c, -np.inf)
     ah = game.human[k]
     if ah.kind == "task":
+        # Each side maximises its own utility, but the cell's rules still hold: not the human's task, nor
+        # its AND/OR alternative (002 Eq. 16).
         clash = np.array([a.kind == "task" and a.task == ah.task for a in game.cobot])
+        if game.exclusive is not None:
+            clash |= game.exclusive[k]
         uc[:, clash] = -np.inf
     if not np.any(np.isfinite(uc)):
         return k, c_k

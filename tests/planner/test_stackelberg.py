@@ -135,6 +135,7 @@ def test_nongame_is_each_sides_own_argmax() -> None:
         uc = np.where(g.admissible, g.u_c, -np.inf)
         if g.human[k].kind == "task":
             uc[:, [j for j, a in enumerate(g.cobot) if a.task == g.human[k].task]] = -np.inf
+            uc[:, g.exclusive[k]] = -np.inf
         if np.isfinite(uc).any():
             assert uc[:, l_].max() == uc.max()                                # Eq. (24)
         if g.human[k].kind == "task" and g.cobot[l_].kind == "task":

@@ -147,7 +147,9 @@ def test_saved_mjcf_is_portable(cell, tmp_path):
 
 
 @pytest.mark.parametrize("name", ["toybox", "hdd"])
-def test_scenario_robot_start_is_the_home_tcp(name):
+def test_the_arm_starts_at_the_scenarios_robot_start(name):
+    """The twin's first TCP is where the planners and the evaluator believe the robot starts."""
     product = load(name).product
-    kin = Kinematics(product.cell.robot_base)
-    assert np.linalg.norm(kin.tcp_position(HOME_Q) - np.array(product.cell.robot_start)) < 1e-3
+    cell = Cell(product)
+    assert np.linalg.norm(cell.tcp_position() - np.array(product.cell.robot_start)) < 1e-3
+    assert cell.contacts() == []

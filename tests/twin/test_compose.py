@@ -212,7 +212,11 @@ def test_dockerfile() -> None:
     assert any("gcc" in ln for ln in stages["builder"] if ln.startswith("RUN"))
     assert any("pip wheel" in ln for ln in stages["builder"])
     runtime = stages["runtime"]
-    assert not any("gcc" in ln or "apt-get" in ln or "pip install" in ln for ln in runtime)
+    assert not any("gcc" in ln or "build-essential" in ln or "pip install" in ln for ln in runtime)
+    # The only package the runtime stage may add is the OpenMP runtime pinocchio links against.
+    for ln in runtime:
+        if "apt-get install" in ln:
+            assert ln.split("apt-get install", 1)[1].split("&&")[0].split()[-1] == "libgomp1", ln
     assert "COPY --from=builder /opt/hrc-twin /opt/hrc-twin" in runtime
     text = (ROOT / "Dockerfile").read_text()
     assert "[dev" not in text and ".[ray]" not in text, "no dev extras in an image"

@@ -151,7 +151,7 @@ RUN = ["run", "-s", "toybox", "--no-log", "-q"]
 @pytest.mark.parametrize(("args", "start"), [
     (["--seed", "-1"], "twin: --seed: must be an integer in [0, 2**63 - 1], got -1"),
     (["--predictor", "psychic"], "twin: --predictor: unknown predictor 'psychic'; known: none, rule-v1, cnn-v1"),
-    (["--bus", "socketcan"], "twin: --channel: no network interface 'can0' on this machine"),
+    (["--bus", "socketcan"], "twin: --channel: no network interface 'vcan0' on this machine"),
     (["--bus", "udp_multicast", "--channel", "not-an-ip"], "twin: --channel: udp_multicast needs a multicast IP"),
     (["--bus", "udp_multicast", "--channel", "10.0.0.1"], "twin: --channel: 10.0.0.1 is not a multicast address"),
     (["--bus", "pcan"], "twin: --bus: expected virtual, udp_multicast or socketcan, got 'pcan'"),
@@ -165,7 +165,7 @@ RUN = ["run", "-s", "toybox", "--no-log", "-q"]
     (["-p", "fdsp-v1", "-P", "mc_samples=many"], "twin: -P mc_samples: expected an integer, got 'many' (fdsp-v1)"),
     (["-p", "fdsp-v1", "-P", "pass_factor=2"], "twin: -P pass_factor: must be a number in [0, 1], got 2"),
     (["-P", "novalue"], "twin: --param 'novalue': expected KEY=VALUE"),
-    (["-p", "nope-v9"], "twin: unknown planner 'nope-v9'; known:"),
+    (["-p", "nope-v9"], "twin: --planner: unknown planner 'nope-v9'; known:"),
     (["--allow-partial"], "twin: --allow-partial: only with --plan"),
     (["--bus", "virtual", "--external-emulator"], "twin: --external-emulator: the virtual bus lives inside"),
     (["--bogus"], "twin: No such option: --bogus"),

@@ -265,8 +265,23 @@ def build_spec(product: Product) -> mujoco.MjSpec:
         vel.set_to_velocity(kv=kv)
         vel.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
-    spec.add_key(name="home", qpos=list(HOME_Q), ctrl=list(HOME_Q) + [0.0] * len(HOME_Q))
+    q0 = start_q(product)
+    spec.add_key(name="home", qpos=list(q0), ctrl=list(q0) + [0.0] * len(q0))
     return spec
+
+
+def start_q(product: Product) -> tuple[float, ...]:
+    """The arm's first pose: its tool straight down at the scenario's ``robot_start``, so the twin starts
+    where the planners and the kinematic evaluator believe the robot is; ``HOME_Q`` when that point
+    is already the home TCP or cannot be reached with the tool down."""
+    from twin.cell.kinematics import Kinematics
+
+    kin = Kinematics(product.cell.robot_base)
+    target = np.asarray(product.cell.robot_start, dtype=float)
+    if np.linalg.norm(kin.tcp_position(np.array(HOME_Q)) - target) < 1e-3:
+        return HOME_Q
+    ik = kin.solve_down(target)
+    return tuple(float(x) for x in ik.q) if ik.status == "ok" else HOME_Q
 
 
 class Contact(NamedTuple):
