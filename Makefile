@@ -7,7 +7,7 @@ FMU := fmus/build/human_motion.fmu
 FMU_SRC := $(wildcard fmus/human_motion/*.c fmus/human_motion/*.h fmus/human_motion/*.xml)
 export XDG_CONFIG_HOME ?= $(CURDIR)/.venv/xdg
 
-.PHONY: setup run test lint bench soak fmu clean constraints fuzz
+.PHONY: setup run test lint bench soak equivalence fmu clean constraints fuzz
 
 setup: $(STAMP) $(if $(wildcard fmus/build.py),$(FMU))
 
@@ -52,6 +52,10 @@ bench: setup
 SOAK_ARGS ?= --products 200 --seeds 2 --twin-products 30 -j 2
 soak: setup
 	$(BIN)/python benchmarks/soak.py $(SOAK_ARGS)
+
+# The event-driven master against --lockstep on every shipped scenario with greedy-v1 and rhc-v1 (a table).
+equivalence: setup
+	$(BIN)/python benchmarks/equivalence.py --out logs/bench/equivalence.json
 
 constraints:
 	$(BIN)/pip freeze --exclude-editable | sed -e 's/^torch==.*/torch==2.13.0/' > constraints.txt

@@ -132,6 +132,10 @@ class Twin:
             self._release()  # an interrupt or refusal while building leaves no open bus or FMU behind
             raise
         self.monitor = SafetyMonitor(config.ssm)
+        # The safety ranges in force (a supervisor may change SR1/SR2 live); which one applies is the rule
+        # book's (planner.rules.safety_range), not the FMU's own output, so twin and planners agree.
+        self.sr_cell = self.product.cell
+        self._sr_now = self.sr_cell.sr1
         self.metrics = RunMetrics(scenario.name, config.planner, config.predictor, config.seed, self.h)
         self.recorder = None
         # Human-on-the-loop (twin.live.Supervision): paces and pauses the loop, gates every decision.
@@ -414,7 +418,7 @@ class Twin:
         if k > 1 and status.stopped:
             self.monitor.time_in_stop_steps += k - 1
         idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
-        self.metrics.step_many(k, sep, hout.safety_range, idle)
+        self.metrics.step_many(k, sep, self._sr_now, idle)
         # Liveness: nothing moves and no task starts or ends in these steps; the watchdog sees the first
         # (it may re-anchor there, as in lock-step) and its deadline lies beyond the last (_quiet_steps).
         self.watchdog.step(t1, self.hand, tuple(float(x) for x in tcp), False)
@@ -601,7 +605,7 @@ class Twin:
         hand = (hout.hand_x, hout.hand_y, hout.hand_z)
         moved = math.dist(hand, self.hand)
         self.hand = hand
-        self.cell.set_hand(np.asarray(hand), hout.safety_range)
+        self.cell.set_hand(np.asarray(hand), self.safety_range())
         # 3.-4. robot substeps with last step's override, then the CAN exchange at t + h.
         robot_outcome = self._robot_advance(n, self.override)
         new_frames = self._can_exchange(t1) if self._can_due(t1) else []
@@ -611,7 +615,7 @@ class Twin:
         sep = float(math.dist(hand, tuple(tcp)))
         status = self._safety(t1, sep, hout, v_r)
         idle = {w: self.active[w] is None and bool(self.remaining) for w in ("human", "robot")}
-        self.metrics.step(sep, hout.safety_range, idle, moved)
+        self.metrics.step(sep, self._sr_now, idle, moved)
         self._clear_the_way(hout)
         # 6. outcomes
         if hout.tasks_done > self._tasks_done_seen:
@@ -645,8 +649,15 @@ class Twin:
             self._stall_excluded.clear()
         self._task_event = False
 
+    def safety_range(self) -> float:
+        """The human's safety range in force now: 001 Eq. 1 as the rule book states it (SR2 while the
+        human works on or heads to a rusted screw), with the ranges a supervisor may have changed."""
+        a = self.active["human"]
+        return rules.safety_range(self.sr_cell, a.task if a is not None else None)
+
     def _safety(self, t1: float, sep: float, hout, v_r: float):
-        status = self.monitor.check(sep, hout.hand_speed_now, v_r, hout.safety_range,
+        self._sr_now = sr = self.safety_range()
+        status = self.monitor.check(sep, hout.hand_speed_now, v_r, sr,
                                     robot_active=self.active["robot"] is not None)
         self.override = status.override
         self._status = status
@@ -662,7 +673,7 @@ class Twin:
         self.recorder.frame(self._frame(t1, hout, tcp, v_r, status))
         self.recorder.kpi(t1, {"separation_m": status.separation, "protective_distance_m": status.protective_distance,
                                "stop_distance_m": status.stop_distance,
-                               "safety_range_m": hout.safety_range, "speed_override": status.override,
+                               "safety_range_m": self._sr_now, "speed_override": status.override,
                                "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
                                "stopped": status.stopped})
 
@@ -930,7 +941,7 @@ class Twin:
         return ev.Frame(
             t=t, q=self.cell.joint_positions(), link_poses=self.cell.link_poses(),
             tcp=tcp, tcp_speed=v_r, hand=self.hand, hand_speed=hout.hand_speed_now,
-            safety_range=hout.safety_range, separation=status.separation,
+            safety_range=self._sr_now, separation=status.separation,
             protective_distance=status.stop_distance, speed_override=status.override, human_state=hout.state,
             robot_phase=self.executor.phase, task_states=self.task_state,
         )

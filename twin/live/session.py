@@ -36,7 +36,6 @@ from planner import rules
 from planner.domain import Assignment
 from twin.events import SupervisorAction
 from twin.live.params import PARAMS, check
-from twin.safety import SafetyMonitor
 
 OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
 
@@ -61,25 +60,6 @@ class Command:
     client: str = ""
     received: float = field(default_factory=time.perf_counter)
     reply: Future = field(default_factory=Future)
-
-
-class SupervisedMonitor(SafetyMonitor):
-    """The SSM monitor with the supervisor's safety ranges in force.
-
-    The FMU reports the scenario's SR1 or SR2 (001 Eq. (1): SR2 while working
-    on a rusted screw); the monitor substitutes the live values for them.
-    """
-
-    def __init__(self, base: SafetyMonitor, sr1: float, sr2: float):
-        super().__init__(base.config)
-        self.__dict__.update({k: v for k, v in base.__dict__.items() if k != "config"})
-        self.scenario_sr = (sr1, sr2)
-        self.sr1, self.sr2 = sr1, sr2
-
-    def check(self, separation, v_h, v_r, safety_range, robot_active):
-        s1, s2 = self.scenario_sr
-        rusted = s2 > s1 and safety_range >= s2 - 1e-9
-        return super().check(separation, v_h, v_r, self.sr2 if rusted else self.sr1, robot_active)
 
 
 class Supervision:
@@ -124,12 +104,10 @@ class Supervision:
             return {}
         c = twin.monitor.config
         return {"T_r": c.t_react, "T_s": c.t_stop, "C": c.intrusion, "Z": c.uncertainty,
-                "SR1": twin.monitor.sr1, "SR2": twin.monitor.sr2}
+                "SR1": twin.sr_cell.sr1, "SR2": twin.sr_cell.sr2}
 
     # -- wiring ---------------------------------------------------------------------------
     def attach(self, twin) -> None:
-        cell = twin.product.cell
-        twin.monitor = SupervisedMonitor(twin.monitor, cell.sr1, cell.sr2)
         twin.supervisor = self
         self._twin = twin
 
@@ -345,7 +323,7 @@ class Supervision:
         field_ = PARAMS[pname].field
         m = twin.monitor
         if field_ in ("sr1", "sr2"):
-            setattr(m, field_, value)
+            twin.sr_cell = replace(twin.sr_cell, **{field_: value})  # which range applies: planner.rules
         else:
             m.config = replace(m.config, **{field_: value})
 
