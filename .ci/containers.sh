@@ -24,7 +24,8 @@ t0=$(date +%s)
 
 step "tools: podman, runc, mmdebstrap, docker-compose"
 missing=()
-for tool in podman runc mmdebstrap docker-compose; do
+# netavark sets up container networks with iptables (Debian's netavark does not pull it in).
+for tool in podman runc mmdebstrap docker-compose iptables; do
   command -v "$tool" >/dev/null 2>&1 || missing+=("$tool")
 done
 # Container names resolve on an internal compose network (the Ray worker finds ray-head) with netavark's DNS.
@@ -34,7 +35,7 @@ done
 if ((${#missing[@]})); then
   export DEBIAN_FRONTEND=noninteractive
   if ! { apt-get update -qq && apt-get install -y -qq --no-install-recommends podman runc mmdebstrap uidmap \
-      docker-compose netavark aardvark-dns >/dev/null; }; then
+      docker-compose netavark aardvark-dns iptables >/dev/null; }; then
     echo "warning: apt-get could not install ${missing[*]}; the container tests will skip" >&2
     exit 0
   fi

@@ -35,6 +35,7 @@ UNUSED_PACKAGES = ("cmake", "PyOpenGL", "mujoco-studio-wasm", "sympy", "mpmath",
 PYARROW_UNUSED = ("_flight.*", "_s3fs.*", "libarrow_flight.so*", "libarrow_python_flight.so*", "libarrow_s3.so*")
 # Built by their projects' own toolchains, not rewritten by patchelf: strip cannot corrupt them.
 STRIPPED = ("torch/lib/libtorch_cpu.so", "torch/lib/libtorch_python.so", "rerun_bindings/rerun_bindings.abi3.so",
+            "foxglove/_foxglove_py.abi3.so",
             "rerun_cli/rerun", "cmeel.prefix/lib/libeigenpy.so", "cmeel.prefix/lib/libcoal.so",
             "cmeel.prefix/lib/libpinocchio_default.so",
             "cmeel.prefix/lib/python3.11/site-packages/pinocchio/pinocchio_pywrap_default.cpython-311-x86_64-linux-gnu.so")

@@ -139,14 +139,23 @@ class Game:
 def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
     """``config["weights"] = {"w_h": [4], "w_c": [3]}``, each non-negative and summing to 1."""
     raw = config.get("weights") or {}
-    w_h = np.asarray(raw.get("w_h", DEFAULT_WEIGHTS["w_h"]), dtype=float)
-    w_c = np.asarray(raw.get("w_c", DEFAULT_WEIGHTS["w_c"]), dtype=float)
-    for name, w, n in (("w_h", w_h, 4), ("w_c", w_c, 3)):
-        if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < -1e-9):
-            raise ValueError(f"weights.{name}: expected {n} non-negative numbers, got {list(w)}")
+    unknown = sorted(set(raw) - set(DEFAULT_WEIGHTS))
+    if unknown:
+        raise ValueError(f"weights.{unknown[0]}: unknown key (expected w_h, w_c)")
+    out = []
+    for name, n in (("w_h", 4), ("w_c", 3)):
+        v = raw.get(name, DEFAULT_WEIGHTS[name])
+        numbers = isinstance(v, (list, tuple, np.ndarray)) and all(
+            isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) for x in v)
+        if not numbers or len(v) != n:
+            raise ValueError(f"weights.{name}: expected {n} non-negative numbers, got {v!r}")
+        w = np.asarray(v, dtype=float)
+        if not np.all(np.isfinite(w)) or np.any(w < -1e-9):
+            raise ValueError(f"weights.{name}: expected {n} non-negative numbers, got {v!r}")
         if abs(w.sum() - 1.0) > 1e-6:
             raise ValueError(f"weights.{name}: must sum to 1 (001 Eq. 8/11), got {w.sum():.6f}")
-    return w_h, w_c
+        out.append(w)
+    return out[0], out[1]
 
 
 def _minmax(x: np.ndarray) -> np.ndarray:

@@ -166,6 +166,16 @@ def report(exc: UserError) -> None:
         print(f"twin: {line}", file=sys.stderr)
 
 
+def _caused_by_interrupt(exc: BaseException | None) -> bool:
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point: the one place where bad input becomes ``twin: <line>`` and exit status 2.
 
@@ -183,6 +193,11 @@ def main(argv: list[str] | None = None) -> int:
     except typer.Exit as exc:
         return exc.exit_code
     except KeyboardInterrupt:
+        print("twin: interrupted", file=sys.stderr)
+        return 130
+    except ImportError as exc:  # Ctrl-C inside a C extension's module init (mujoco) surfaces as an ImportError
+        if not _caused_by_interrupt(exc):
+            raise
         print("twin: interrupted", file=sys.stderr)
         return 130
     except typer.Abort:

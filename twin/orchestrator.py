@@ -235,9 +235,13 @@ class Twin:
     def _make_predictor(self):
         if self.cfg.predictor in (None, "", "none"):
             return None
-        from planner.predictor import make_predictor
+        from planner.predictor import PredictorError, make_predictor
 
-        return make_predictor(self.cfg.predictor, self.product, {"seed": self.cfg.seed})
+        options = (self.cfg.planner_config or {}).get("predictor_config") or {}
+        try:
+            return make_predictor(self.cfg.predictor, self.product, {**options, "seed": self.cfg.seed})
+        except (OSError, RuntimeError) as exc:
+            raise PredictorError(f"--predictor {self.cfg.predictor}: failed to load: {exc}") from None
 
     # -- the run ------------------------------------------------------------------------
     def run(self, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:

@@ -55,12 +55,21 @@ def signals_held() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGINT, signal.SIGTERM}
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    # Python-level handlers, not pthread_sigmask: a mask holds only the calling thread, and with the bus and
+    # recorder threads running the kernel hands the signal to one of them, which still interrupts this one.
+    pending: list[int] = []
+    old = {s: signal.signal(s, lambda signum, frame: pending.append(signum)) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, h in old.items():
+            signal.signal(s, h)
+        if pending:
+            h = old[pending[0]]
+            if callable(h):
+                h(pending[0], None)  # an enclosing block's recorder, or the handler that raises KeyboardInterrupt
+            elif h == signal.SIG_DFL:
+                raise KeyboardInterrupt
 
 
 def _raise_interrupt(signum, frame) -> None:  # noqa: ARG001
@@ -129,6 +138,9 @@ class RunFolder:
             if self.final.exists() and not self.overwrite:
                 raise RunFolderError(f"{self.final}: a run folder already exists; pass --overwrite to replace it "
                                      "whole, or --out for another folder")
+            if self.final.exists() and any(self.final.iterdir()) and not (self.final / "summary.json").exists():
+                raise RunFolderError(f"{self.final}: not a run folder (no summary.json); --overwrite replaces run "
+                                     "folders only; choose another --out")
             for stale in self.parent.glob(f".{self.final.name}.tmp-*"):  # runs killed outright; we hold the lock
                 shutil.rmtree(stale, ignore_errors=True)
             for stale in self.parent.glob(f".{self.final.name}.old-*"):

@@ -286,6 +286,8 @@ def read_toml(path: Path, label: str, error: type[Exception] = ScenarioError) ->
         return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise error([f"{label}: toml: {exc}"]) from None
+    except RecursionError:
+        raise error([f"{label}: toml: nested too deeply"]) from None
 
 
 def load(name_or_path: str | Path) -> Scenario:

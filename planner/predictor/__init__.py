@@ -55,7 +55,25 @@ def _make_none(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredicto
 def _make_rule(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001
     from planner.predictor.rule import RulePredictor
 
-    return RulePredictor(**{k: float(cfg[k]) for k in ("standby_distance", "comfort_distance") if k in cfg})
+    return RulePredictor(**_distances(cfg, "rule-v1"))
+
+
+def _distances(cfg: Mapping[str, Any], pid: str, extra: tuple[str, ...] = ()) -> dict[str, float]:
+    """``standby_distance`` / ``comfort_distance`` in metres; any other key (but ``seed`` and ``extra``) refused."""
+    import math
+
+    names = ("standby_distance", "comfort_distance")
+    for k in cfg:
+        if k not in (*names, "seed", *extra):
+            raise PredictorError(f"{pid}: predictor_config.{k}: unknown key (expected {', '.join(names + extra)})")
+    out = {}
+    for k in names:
+        if k in cfg:
+            v = cfg[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 5:
+                raise PredictorError(f"{pid}: predictor_config.{k}: expected metres in [0, 5], got {v!r}")
+            out[k] = float(v)
+    return out
 
 
 def _make_cnn(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001

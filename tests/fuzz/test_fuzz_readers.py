@@ -64,6 +64,7 @@ def _mutate(base: dict, path: list[str | int], value) -> dict:
 @given(st.binary(max_size=400))
 @example(b"\xff\xfe[\x00p\x00")
 @example("[product]\nname = 'x'\n".encode("utf-16"))
+@example(b"a = " + b"[" * 1000 + b"]" * 1000)  # well-formed, deeper than tomllib's recursion
 def test_scenario_bytes(tmp_path_factory, blob: bytes) -> None:
     from twin.scenario import load
 
@@ -111,6 +112,7 @@ def test_sweep_mutations(tmp_path_factory, path, value) -> None:
 
 @FUZZ
 @given(st.binary(max_size=300))
+@example(b"a = " + b"[" * 1000 + b"]" * 1000)
 def test_sweep_bytes(tmp_path_factory, blob: bytes) -> None:
     from twin.experiment.sweep import load_sweep
 

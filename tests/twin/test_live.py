@@ -296,8 +296,8 @@ def test_policy_rules() -> None:
                                {"task": "b", "worker": "human", "position": [0.9, 0.0, 0.1], "decided": False}]}
     fired: set[int] = set()
     reqs = [(s, r) for s, r, _ in plan_requests(pol, pending, fired)]
-    assert reqs == [("/supervisor/veto", {"round": 4, "task": "a"}), ("/supervisor/pause", {"for_s": 1.0}),
-                    ("/supervisor/approve", {"round": 4, "task": "b"})]
+    assert reqs == [("/supervisor/pause", {"for_s": 1.0}), ("/supervisor/veto", {"round": 4, "task": "a"}),
+                    ("/supervisor/approve", {"round": 4, "task": "b"})]  # cell actions before the verdicts
     assert [s for s, _, _ in plan_requests(pol, pending, fired)].count("/supervisor/pause") == 0  # once
     far = {**pending, "hand": [2.0, 2.0, 0.0], "separation_m": 1.0}
     assert [s for s, _, _ in plan_requests(pol, far, set())] == ["/supervisor/approve"] * 2

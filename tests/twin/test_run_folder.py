@@ -218,10 +218,17 @@ def test_run_folder_unit(tmp_path) -> None:
     final = tmp_path / "r"
     with RunFolder(final) as rf:
         (rf.tmp / "a").write_text("1")
+        (rf.tmp / "summary.json").write_text("{}")
         with pytest.raises(RunFolderError, match="another run is writing"):
             RunFolder(final).acquire()
         rf.commit()
     assert (final / "a").read_text() == "1"
+    # --overwrite replaces run folders only, never a folder of the user's files.
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("keep")
+    with pytest.raises(RunFolderError, match="not a run folder"):
+        RunFolder(tmp_path / "mine", overwrite=True).acquire()
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "keep"
     with pytest.raises(RunFolderError, match="already exists"):
         RunFolder(final).acquire()
     with RunFolder(final, overwrite=True) as rf:
@@ -231,7 +238,7 @@ def test_run_folder_unit(tmp_path) -> None:
     assert sorted(p.name for p in final.iterdir()) == ["b"]
     with RunFolder(tmp_path / "never") as rf:
         (rf.tmp / "x").write_text("x")
-    assert not (tmp_path / "never").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+    assert not (tmp_path / "never").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["mine", "r"]
 
 
 def test_evolve_output_name_is_sanitised(tmp_path) -> None:

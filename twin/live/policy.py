@@ -192,7 +192,11 @@ def plan_requests(policy: Policy, pending: dict[str, Any], fired: set[int]) -> l
         for x in pending["assignments"]:
             if not x.get("decided") and x["task"] not in decided:
                 out.append((f"/supervisor/{policy.default}", {"round": rnd, "task": x["task"]}, "default"))
-    return out
+    # Cell actions (pause, resume, hazard, param) before the verdicts: the round waits for its verdicts, so what
+    # comes before them applies at the decision's simulated time; a request sent after the last verdict races
+    # the next macro step, and the same seed would give different payloads.
+    return [r for r in out if r[0].rsplit("/", 1)[1] not in VERDICTS] + \
+        [r for r in out if r[0].rsplit("/", 1)[1] in VERDICTS]
 
 
 def supervise(url: str, policy: Policy, *, name: str | None = None, say: Callable[[str], None] = print,

@@ -7,7 +7,9 @@ The orchestrator calls two methods of the :class:`Supervision` it is given:
   (``speed``), and answers whether the cell is paused. A paused cell keeps
   its clock, its operator and its recording running, but starts no round and
   holds the robot (speed override 0), so the log shows the pause as simulated
-  time in which no task is dispatched and the robot makes no progress.
+  time in which no round starts and the robot makes no progress (a decision
+  already pending when the pause comes may still be approved: an operator task
+  then starts, a robot task waits at override 0).
 - ``gate(twin, assignments, state, t)`` between the planner's decision and its
   dispatch: the pending decision is approved, vetoed or reassigned. With
   ``supervise`` every round waits for a verdict (``timeout_s``, then the
@@ -83,7 +85,8 @@ class Supervision:
         self.closed = False
         self._twin = None
         self._t = 0.0
-        self._wall0: float | None = None
+        self._wall0: float | None = None  # the pacing anchor (moves after waits and speed changes)
+        self._wall_start: float | None = None  # the first tick: origin of supervisor_wall_clock's wall_s
         self._sim0 = 0.0
         self._speed = options.speed
         self._lock = threading.Lock()
@@ -117,6 +120,7 @@ class Supervision:
         self._t = t
         if self._wall0 is None:
             self._wall0, self._sim0 = time.perf_counter(), t
+            self._wall_start = self._wall0
             self._tap(twin)
         self._drain(twin, t)
         if self.paused and getattr(twin, "watchdog", None) is not None:
@@ -217,7 +221,7 @@ class Supervision:
                 result = self._handle(twin, t, cmd)
             except Exception as exc:  # noqa: BLE001 - a bad request must not stop the run
                 result = {"ok": False, "detail": f"{type(exc).__name__}: {exc}"}
-            self.wall.append({"seq": self.seq, "wall_s": round(time.perf_counter() - (self._wall0 or 0.0), 6),
+            self.wall.append({"seq": self.seq, "wall_s": round(time.perf_counter() - (self._wall_start or 0.0), 6),
                               "latency_s": round(time.perf_counter() - cmd.received, 6)})
             cmd.reply.set_result(result)
 

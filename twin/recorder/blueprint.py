@@ -33,7 +33,8 @@ def blueprint(camera: tuple[Vec3, Vec3] | None = None) -> rrb.Blueprint:
                                 kind=rrb.Eye3DKind.Orbital)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="cell", origin="/", contents=["+ /**", "- /plots/**", "- /log/**"],
+            rrb.Spatial3DView(name="cell", origin="/", contents=["+ /**", "- /plots/**", "- /log/**",
+                                                                   "- /ur5/collision_geometries/**"],
                               eye_controls=eye),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="separation vs protective distance", origin="/plots"),

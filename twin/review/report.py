@@ -102,16 +102,17 @@ def round_rows(log: RunLog) -> list[dict[str, Any]]:
     states = {e["round"]: e for e in log.of_kind("round_started")}
     standby = {e["round"]: e for e in log.of_kind("standby")}
     fail_times = sorted(e["t_s"] for e in log.of_kind("task_failed"))
+    vetoed = {e.get("round") for e in log.of_kind("supervisor") if e.get("action") == "veto" and e.get("accepted")}
     lat = latencies(log) or []
     rows = []
-    prev_t = -1.0
+    prev_t, prev_round = -1.0, None
     for i, d in enumerate(log.of_kind("decision")):
         st = states.get(d["round"], {})
         fails = st.get("failures", [])
         sb = standby.get(d["round"])
         # A re-plan: the first round after a failure (the failed task is back in the pool).
-        replan = any(prev_t < tf <= d["t_s"] for tf in fail_times)
-        prev_t = d["t_s"]
+        replan = any(prev_t < tf <= d["t_s"] for tf in fail_times) or (prev_round in vetoed and i > 0)
+        prev_t, prev_round = d["t_s"], d["round"]
         rows.append({
             "round": d["round"], "t_s": d["t_s"], "remaining": st.get("remaining", []), "done": st.get("done", []),
             "free": st.get("free", []), "human": st.get("human"), "robot": st.get("robot"), "failures": fails,
