@@ -122,6 +122,14 @@ def table(title: str, summary: dict[str, dict]) -> str:
     return "\n".join(lines)
 
 
+def _track(results, total: int, what: str) -> list[dict]:
+    """The results in order, with a progress bar on stderr (a soak takes many minutes)."""
+    from rich.console import Console
+    from rich.progress import track
+
+    return list(track(results, total=total, description=what, console=Console(stderr=True), transient=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--products", type=int, default=200, help="generated products in the evaluator")
@@ -138,14 +146,14 @@ def main(argv: list[str] | None = None) -> int:
     ev_jobs = [(pid, *product_spec(k, 5, 60), s) for k in range(a.products) for s in range(a.seeds) for pid in planners]
     tw_jobs = [(pid, *product_spec(k, 5, 20), 0) for k in range(a.twin_products) for pid in planners]
     with ProcessPoolExecutor(max_workers=max(1, a.jobs)) as pool:
-        ev_rows = list(pool.map(_eval_job, ev_jobs, chunksize=4))
+        ev_rows = _track(pool.map(_eval_job, ev_jobs, chunksize=4), len(ev_jobs), "evaluator runs")
         ev_wall = time.perf_counter() - t0
         ev_sum = summarise(ev_rows)
         print(table(f"Evaluator: {a.products} generated products x {a.seeds} seeds ({ev_wall:.0f} s)", ev_sum),
               flush=True)
         if a.out:
             a.out.write_text(json.dumps({"evaluator": ev_sum, "rows": {"evaluator": ev_rows}}, indent=1))
-        tw_rows = list(pool.map(_twin_job, tw_jobs)) if tw_jobs else []
+        tw_rows = _track(pool.map(_twin_job, tw_jobs), len(tw_jobs), "twin runs") if tw_jobs else []
     tw_sum = summarise(tw_rows) if tw_rows else {}
     if tw_rows:
         print()

@@ -1,8 +1,8 @@
 """Slim the image's venv (Dockerfile, builder stage): what a run never reads goes before the runtime stage copies it.
 
 * example-robot-data's robots other than ``ur_description`` (the UR5 the twin loads, twin/cell/description.py);
-* C/C++ headers, static libraries, CMake files and the packages' own test suites (nothing compiles or tests in the
-  image);
+* C/C++ headers and sources, Cython sources, static libraries, CMake files and the packages' own test suites
+  (nothing compiles or tests in the image); MuJoCo's Studio app and its documentation (the twin imports neither);
 * packages no command of the twin imports (checked over ``twin run`` with the cnn-v1 predictor and ``twin
   experiment``): ``cmake`` (fmpy's, for compiling FMUs from source), PyOpenGL and the MuJoCo Studio web viewer
   (MuJoCo rendering), sympy, mpmath and networkx (torch.compile and symbolic shapes), and pip (the Ray image
@@ -77,10 +77,12 @@ def slim(site: Path, keep_out: Path | None) -> None:
             sub = rel / name
             if (name == "include" or (name in TEST_DIRS and str(sub) not in KEEP_TEST_DIRS)
                     or sub.as_posix() in ("cmeel.prefix/share/cmake", "cmeel.prefix/share/doc",
-                                          "cmeel.prefix/lib/cmake", "cmeel.prefix/lib/pkgconfig")):
+                                          "cmeel.prefix/lib/cmake", "cmeel.prefix/lib/pkgconfig",
+                                          "mujoco/studio", "mujoco/doc")):
                 doomed.append(d / name)
                 dirnames.remove(name)
-        doomed += [d / f for f in filenames if f.endswith(".a")]
+        # Static libraries, and the C/C++/Cython sources some wheels ship beside their compiled modules.
+        doomed += [d / f for f in filenames if f.endswith((".a", ".c", ".cpp", ".pyx", ".pxd"))]
         if rel.as_posix() == "torch/bin":
             doomed += [d / f for f in filenames if f.startswith(("test_", "TCPStoreTest", "protoc"))]
     for p in doomed:
