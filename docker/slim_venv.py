@@ -1,8 +1,9 @@
 """Slim the image's venv (Dockerfile, builder stage): what a run never reads goes before the runtime stage copies it.
 
 * example-robot-data's robots other than ``ur_description`` (the UR5 the twin loads, twin/cell/description.py);
-* C/C++ headers and sources, Cython sources, static libraries, CMake files and the packages' own test suites
-  (nothing compiles or tests in the image); MuJoCo's Studio app and its documentation (the twin imports neither);
+* C/C++ headers, Cython sources and the C/C++ generated for modules shipped compiled, static libraries, CMake
+  files and the packages' own test suites (nothing compiles or tests in the image); MuJoCo's Studio app and its
+  documentation (the twin imports neither);
 * packages no command of the twin imports (checked over ``twin run`` with the cnn-v1 predictor and ``twin
   experiment``): ``cmake`` (fmpy's, for compiling FMUs from source), PyOpenGL and the MuJoCo Studio web viewer
   (MuJoCo rendering), sympy, mpmath and networkx (torch.compile and symbolic shapes), and pip (the Ray image
@@ -81,8 +82,12 @@ def slim(site: Path, keep_out: Path | None) -> None:
                                           "mujoco/studio", "mujoco/doc")):
                 doomed.append(d / name)
                 dirnames.remove(name)
-        # Static libraries, and the C/C++/Cython sources some wheels ship beside their compiled modules.
-        doomed += [d / f for f in filenames if f.endswith((".a", ".c", ".cpp", ".pyx", ".pxd"))]
+        # Static libraries, Cython sources, and the C/C++ a wheel generated for a module it ships compiled
+        # (``x.c`` beside ``x.cpython-311-*.so``); other C sources stay (the FMU's are how a run checks that the
+        # shipped FMU is current).
+        compiled = {f.split(".", 1)[0] for f in filenames if f.endswith(".so") and ".cpython-" in f or ".abi3." in f}
+        doomed += [d / f for f in filenames if f.endswith((".a", ".pyx", ".pxd"))
+                   or (f.endswith((".c", ".cpp")) and f.rsplit(".", 1)[0] in compiled)]
         if rel.as_posix() == "torch/bin":
             doomed += [d / f for f in filenames if f.startswith(("test_", "TCPStoreTest", "protoc"))]
     for p in doomed:

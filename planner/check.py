@@ -1,10 +1,8 @@
 """``check_planner``: a reusable conformance check for any registered planner (after Gymnasium's ``check_env``).
 
 The conformance suite calls it for every built-in planner; a plugin author
-calls it from their own tests (see ``planner/README.md``)::
-
-    from planner.check import check_planner
-    from twin.generate import generated_products
+calls it from their own tests (see ``planner/README.md``), with products of their own or
+``twin.generate.generated_products()``::
 
     def test_my_planner_conforms():
         check_planner("my-planner-v1", generated_products(), seeds=(0, 1))

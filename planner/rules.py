@@ -227,11 +227,12 @@ def safety_range(cell: CellSpec, human_task: Task | None) -> float:
 
 
 def separated(cell: CellSpec, task: Task, worker: str, other_task: Task, other_worker: str) -> bool:
-    """001 Sec. 3.2 constraint 1: two workers' task points are at least the human's safety range apart."""
+    """001 Sec. 3.2 constraint 1: two workers' task points are farther apart than the human's safety range
+    (strictly, as the paper writes it and as stackelberg-v1's game matrix judges it)."""
     if worker == other_worker:
         return True
     human_task = task if worker == "human" else other_task
-    return math.dist(task.position, other_task.position) >= safety_range(cell, human_task)
+    return math.dist(task.position, other_task.position) > safety_range(cell, human_task)
 
 
 def occupied(product: Product, state: CellState) -> list[tuple[str, Task]]:

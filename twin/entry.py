@@ -21,7 +21,12 @@ def main() -> int:
     except KeyboardInterrupt:
         print("twin: interrupted", file=sys.stderr)
         return 130
-    return cli_main()
+    code = cli_main()
+    # The command is over (its run folder in place): a late Ctrl-C or SIGTERM while the interpreter shuts down
+    # (buses, threads) must not turn a finished command into a traceback or another exit status.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return code
 
 
 if __name__ == "__main__":

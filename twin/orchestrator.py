@@ -40,9 +40,11 @@ decisions, KPIs and log payloads.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -233,11 +235,14 @@ class Twin:
                 f"with `python -m drivers.screwdriver.emulator --bus {self.cfg.bus} --channel {self.cfg.bus_channel}`")
 
     def _make_predictor(self):
-        if self.cfg.predictor in (None, "", "none"):
-            return None
         from planner.predictor import PredictorError, make_predictor
 
         options = (self.cfg.planner_config or {}).get("predictor_config") or {}
+        if self.cfg.predictor in (None, "", "none"):
+            if options:
+                raise PredictorError("-P predictor_config: no predictor to configure (--predictor none); "
+                                     "name one with --predictor")
+            return None
         try:
             return make_predictor(self.cfg.predictor, self.product, {**options, "seed": self.cfg.seed})
         except (OSError, RuntimeError) as exc:
@@ -270,7 +275,8 @@ class Twin:
             self.setup_s = time.perf_counter() - setup0
             wall0 = time.perf_counter()
             self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
-            reason = self._loop(progress)
+            with self._interrupts_deferred():
+                reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
             reason = "interrupted"
@@ -298,6 +304,30 @@ class Twin:
             raise DiskFull(f"disk full while closing the logs ({self._disk_full.strerror or self._disk_full}); what "
                            "was written stays readable, the summary is marked incomplete")
         return summary
+
+    @contextlib.contextmanager
+    def _interrupts_deferred(self):
+        """SIGINT/SIGTERM during the loop take effect at the next macro step (:meth:`check_interrupt`), never
+        inside a write: a KeyboardInterrupt raised in the middle of an MCAP record would cut it in half."""
+        self._stop_signal: int | None = None
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def defer(signum, frame) -> None:  # noqa: ARG001
+            self._stop_signal = signum
+
+        old = {sig: signal.signal(sig, defer) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+
+    def check_interrupt(self) -> None:
+        """Raise the deferred interrupt, at a point where nothing is half written (the loop, a supervisor's wait)."""
+        if getattr(self, "_stop_signal", None) is not None:
+            raise KeyboardInterrupt
 
     def _loop(self, progress) -> str:
         h = self.h
@@ -345,6 +375,7 @@ class Twin:
         realtime = self.cfg.external_emulator if self.cfg.realtime is None else self.cfg.realtime
         wall0 = time.perf_counter()
         while True:
+            self.check_interrupt()
             t = _clock(n, h)
             if realtime:
                 # Another process answers on the wall clock: never run ahead of it.

@@ -311,11 +311,13 @@ TABLE9 = [
 
 
 CASE1_REASON = (
-    "Table 5 fixes only three relations for case 1 (D_h-S2 < D_h-S1, D_c-S4 < D_h-S3, |S1 S4| = |S2 S3|) and "
-    "Table 7 needs, from one geometry, a Stackelberg process in which the cobot takes S3 then S4 beside the "
-    "human's S2 and S1, and a non-game process in which the cobot's S4 and S1 end inside the human's safety range "
-    "at S2 or S3: a search over geometries keeping the three relations (twin reproduce's 001 notes) found either "
-    "process with its outcome, never both at once; the shipped geometry keeps the Stackelberg one")
+    "Table 5 fixes three relations for case 1 (D_h-S2 < D_h-S1, D_c-S4 < D_c-S3, |S1 S4| = |S2 S3|), and no geometry "
+    "keeping them gives both Table 7 processes under the paper's own rules: the Stackelberg cobot preferring S3 to "
+    "S4 beside the human's S2 needs |S2 S3| > |S2 S4|; the Stackelberg human, free while the cobot is on S3, may "
+    "take neither S1 nor S4, so |S3 S4| <= SR1; the non-game human then picking S3 over S1 needs |S2 S3| < |S2 S1| "
+    "and the Stackelberg human picking S1 while the cobot takes S4 needs |S2 S1| <= |S2 S4| -- together a "
+    "contradiction (start positions do not help; a search of 62 477 geometries found either process with its "
+    "outcome, never both); the shipped geometry keeps the Stackelberg one")
 
 
 def _until_failure(res) -> tuple[list[list[str]], bool]:

@@ -58,11 +58,11 @@ def _make_rule(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredicto
     return RulePredictor(**_distances(cfg, "rule-v1"))
 
 
-def _distances(cfg: Mapping[str, Any], pid: str, extra: tuple[str, ...] = ()) -> dict[str, float]:
-    """``standby_distance`` / ``comfort_distance`` in metres; any other key (but ``seed`` and ``extra``) refused."""
+def _distances(cfg: Mapping[str, Any], pid: str, extra: tuple[str, ...] = (),
+               names: tuple[str, ...] = ("standby_distance", "comfort_distance")) -> dict[str, float]:
+    """``names`` (distances in metres) checked; any other key (but ``seed`` and ``extra``) refused."""
     import math
 
-    names = ("standby_distance", "comfort_distance")
     for k in cfg:
         if k not in (*names, "seed", *extra):
             raise PredictorError(f"{pid}: predictor_config.{k}: unknown key (expected {', '.join(names + extra)})")
@@ -79,7 +79,11 @@ def _distances(cfg: Mapping[str, Any], pid: str, extra: tuple[str, ...] = ()) ->
 def _make_cnn(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001
     from planner.predictor.cnn import CNNPredictor
 
-    return CNNPredictor.load(cfg.get("weights"), standby_distance=cfg.get("standby_distance"))
+    d = _distances(cfg, "cnn-v1", extra=("weights",), names=("standby_distance",))
+    weights = cfg.get("weights")
+    if weights is not None and not isinstance(weights, str):
+        raise PredictorError(f"cnn-v1: predictor_config.weights: expected the path of a .pt file, got {weights!r}")
+    return CNNPredictor.load(weights, standby_distance=d.get("standby_distance"))
 
 
 def make_predictor(predictor_id: str, product: Product | None = None,

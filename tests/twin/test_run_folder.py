@@ -258,3 +258,21 @@ def test_episode_ids_are_one_component() -> None:
 
     eid = episode_id("../../escaped", "greedy-v1", 0, {"horizon": 2})
     assert eid == "escaped_greedy-v1_s0_horizon=2" and "/" not in eid
+
+
+def test_an_interrupt_in_the_loop_waits_for_the_next_macro_step() -> None:
+    """SIGINT during the co-simulation loop is deferred to a point where no record is half written."""
+    from twin.config import resolve
+    from twin.orchestrator import Twin
+
+    sc, cfg = resolve("toybox", planner="greedy-v1", logging=False, rerun=False)
+    twin = Twin(sc, cfg)
+    try:
+        with twin._interrupts_deferred():
+            os.kill(os.getpid(), signal.SIGINT)  # the handler only records it: nothing raised mid-"write"
+            time.sleep(0.05)
+            with pytest.raises(KeyboardInterrupt):
+                twin.check_interrupt()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored on the way out
+    finally:
+        twin._release()

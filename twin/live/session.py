@@ -211,6 +211,7 @@ class Supervision:
 
     # -- commands (twin thread) --------------------------------------------------------------
     def _drain(self, twin, t: float, block: float = 0.0) -> None:
+        twin.check_interrupt()  # a waiting supervisor gate still answers Ctrl-C within one slice
         while True:
             try:
                 cmd = self.commands.get(timeout=block) if block > 0 else self.commands.get_nowait()
