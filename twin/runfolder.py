@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import json
 import os
 import re
 import shutil
@@ -100,6 +101,16 @@ def safe_name(text: str, default: str = "run") -> str:
     return out or default
 
 
+def is_run_folder(path: Path) -> bool:
+    """A folder a run wrote: its ``summary.json`` is a run's (a JSON object with ``run_id`` and ``end_reason``),
+    even the placeholder an interrupted or killed run leaves."""
+    try:
+        data = json.loads((path / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "run_id" in data and "end_reason" in data
+
+
 class RunFolder:
     """``with RunFolder(final, overwrite) as rf:`` write into ``rf.tmp``; ``rf.commit()`` moves it into place.
 
@@ -135,12 +146,14 @@ class RunFolder:
         try:
             if self.final.exists() and not self.final.is_dir():
                 raise RunFolderError(f"{self.final}: exists and is not a folder")
-            if self.final.exists() and not self.overwrite:
-                raise RunFolderError(f"{self.final}: a run folder already exists; pass --overwrite to replace it "
-                                     "whole, or --out for another folder")
-            if self.final.exists() and any(self.final.iterdir()) and not (self.final / "summary.json").exists():
-                raise RunFolderError(f"{self.final}: not a run folder (no summary.json); --overwrite replaces run "
-                                     "folders only; choose another --out")
+            if self.final.exists():
+                run = is_run_folder(self.final)
+                if not run and (not self.overwrite or any(self.final.iterdir())):
+                    raise RunFolderError(f"{self.final}: exists and is not a run folder (no run's summary.json); "
+                                         "--overwrite replaces run folders only; choose another --out")
+                if run and not self.overwrite:
+                    raise RunFolderError(f"{self.final}: a run folder already exists; pass --overwrite to replace "
+                                         "it whole, or --out for another folder")
             for stale in self.parent.glob(f".{self.final.name}.tmp-*"):  # runs killed outright; we hold the lock
                 shutil.rmtree(stale, ignore_errors=True)
             for stale in self.parent.glob(f".{self.final.name}.old-*"):

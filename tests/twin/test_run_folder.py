@@ -20,6 +20,9 @@ ROOT = Path(__file__).resolve().parents[2]
 TWIN = str(Path(sys.executable).with_name("twin"))
 FAST = ["-s", "toybox", "--no-rerun", "-q", "--max-sim-time", "3"]
 UNFINISHED = 3  # FAST stops at its time limit: exit 3, a complete run folder all the same
+# Runs that must still be going when another process acts on them (the event-driven twin runs FAST in well under
+# a second); they stop at 40 s of toybox's 59 s, exit 3 too.
+SLOW = [*FAST[:-1], "40"]
 
 
 def _twin(*args: str, timeout: float = 180, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
@@ -84,7 +87,7 @@ def test_no_log_on_an_existing_folder(good_run, tmp_path) -> None:
 
 def test_two_concurrent_runs_with_the_same_id(tmp_path) -> None:
     out = tmp_path / "run"
-    first = subprocess.Popen([TWIN, "run", *FAST, "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
+    first = subprocess.Popen([TWIN, "run", *SLOW, "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.time() + 120
@@ -102,7 +105,7 @@ def test_two_concurrent_runs_with_the_same_id(tmp_path) -> None:
 def test_sigkill_of_a_rerun_leaves_the_earlier_run_intact(good_run, tmp_path) -> None:
     out = _copy(good_run, tmp_path)
     before = _digest(out)
-    proc = subprocess.Popen([TWIN, "run", *FAST, "--overwrite", "--out", str(out)], cwd=ROOT,
+    proc = subprocess.Popen([TWIN, "run", *SLOW, "--overwrite", "--out", str(out)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while not list(tmp_path.glob(".run.tmp-*/run.mcap")) and time.time() < deadline and proc.poll() is None:
@@ -218,7 +221,7 @@ def test_run_folder_unit(tmp_path) -> None:
     final = tmp_path / "r"
     with RunFolder(final) as rf:
         (rf.tmp / "a").write_text("1")
-        (rf.tmp / "summary.json").write_text("{}")
+        (rf.tmp / "summary.json").write_text(json.dumps({"run_id": "r", "end_reason": "finished"}))
         with pytest.raises(RunFolderError, match="another run is writing"):
             RunFolder(final).acquire()
         rf.commit()
