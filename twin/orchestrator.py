@@ -76,6 +76,9 @@ from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig  # noqa: F401
 from twin.scenario import Scenario
 
+# Simulated seconds a vetoed pairing stays out of the rounds when nothing else changes (twin/live/session.py).
+VETO_HOLD_S = 5.0
+
 
 class TwinError(UserError):
     """A run cannot start (bad scenario for the cell, unreachable task, no emulator...)."""
@@ -353,6 +356,10 @@ class Twin:
         self._task_event = False
         self._stop_reason: str | None = None
         self._stall_excluded: set[tuple[str, str]] = set()
+        # Pairings the supervisor vetoed: out of the rounds until a task starts or ends, or VETO_HOLD_S passed,
+        # so the same question is not asked again at every macro step; counted for the deadlock's blame.
+        self._vetoed: dict[tuple[str, str], float] = {}
+        self._vetoes_since_event: dict[tuple[str, str], int] = {}
         self._last_refused: list[Violation] = []
         self._last_stop_distance = 0.0
         self._robot_result = None
@@ -390,6 +397,9 @@ class Twin:
             if n >= max_steps:
                 return f"max_sim_time {self.cfg.max_sim_time} s reached"
             held = self.supervisor is not None and self.supervisor.tick(self, t)
+            if self._vetoed and t >= min(self._vetoed.values()) + VETO_HOLD_S - 1e-9:
+                self._vetoed.clear()  # ask again: the hand may have moved on
+                self._need_round = True
             if held:
                 self.override = 0.0  # paused by the supervisor: the robot holds, no round starts
             if self._need_round and self._free_workers() and self.remaining and not held:
@@ -543,7 +553,7 @@ class Twin:
             t=t, done=frozenset(self.done), remaining=tuple(self.remaining), workers=workers,
             failures=tuple(self.failures), round=self.round, last_human_task=self.last_human_task,
             in_progress=tuple(a.task.id for a in self.active.values() if a is not None),
-            blocked=frozenset(self.cap.pairs | self._stall_excluded),
+            blocked=frozenset(self.cap.pairs | self._stall_excluded | set(self._vetoed)),
         )
 
     def _round(self, t: float) -> None:
@@ -585,6 +595,10 @@ class Twin:
         })
         self._emit(t, rec)
         assignments, vetoed = self._supervisor_gate(assignments, state, t)
+        for a in vetoed:
+            pair = (a.task, a.worker)
+            self._vetoed[pair] = t
+            self._vetoes_since_event[pair] = self._vetoes_since_event.get(pair, 0) + 1
         for a in assignments:
             self._dispatch(a, t, predicted if a.worker == "human" else None, predicted_dir)
         # Until something changes (a task ends, a veto) there is nothing new to decide.
@@ -682,6 +696,8 @@ class Twin:
         elif self._task_event:
             self.ladder.clear()
             self._stall_excluded.clear()
+            self._vetoed.clear()
+            self._vetoes_since_event.clear()
         self._task_event = False
 
     def safety_range(self) -> float:
@@ -791,6 +807,11 @@ class Twin:
             return who, f"robot (on {robot.task.id})", (
                 f"protective stop: the hand is {sep:.3f} m from the tool, stop distance {status.stop_distance:.3f} m")
         left = sorted(set(self.remaining) - set(rules.blocked_closure(self.product, self.cap.tasks, self.done)))
+        if self._vetoes_since_event:
+            vetoes = ", ".join(f"{tk}->{w} {k} time{'s' if k > 1 else ''}"
+                               for (tk, w), k in sorted(self._vetoes_since_event.items()))
+            return "supervisor", ", ".join(self._free_workers()) or "cell", (
+                f"every pairing left for tasks {', '.join(left)} was vetoed since the last task ended ({vetoes})")
         refused = "; ".join(f"{v.task}->{v.worker}: {v.kind.value}" for v in self._last_refused)
         return "planner " + self.cfg.planner, ", ".join(self._free_workers()) or "cell", (
             f"no admissible assignment for tasks {', '.join(left)}" + (f" (refused: {refused})" if refused else ""))

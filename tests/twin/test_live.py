@@ -374,3 +374,33 @@ def test_a_sweep_checks_its_policies(tmp_path) -> None:
         load_sweep(sweep)
     text = "\n".join(err.value.problems)
     assert "default" in text and "missing.toml: no such policy file" in text
+
+
+def test_a_vetoed_pairing_is_not_asked_again_at_every_step(tmp_path) -> None:
+    """cautious.toml vetoes the last robot task while the resting hand stays near it: the pairing stays out of
+    the rounds for VETO_HOLD_S (not re-proposed every 10 ms), and the deadlock names the supervisor."""
+    from twin.orchestrator import VETO_HOLD_S
+
+    sweep = tmp_path / "sup.toml"
+    sweep.write_text(f'''name = "sup"
+engine = "twin"
+planners = ["greedy-v1"]
+scenarios = ["toybox"]
+seeds = [3]
+mcap = true
+max_sim_time = 200.0
+[grid]
+supervisor = ["{ROOT / "sweeps" / "policies" / "cautious.toml"}"]
+''')
+    res = subprocess.run([*TWIN, "experiment", str(sweep), "--logs", str(tmp_path / "logs"), "--workers", "1"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert res.returncode in (0, 3), res.stderr
+    (run,) = (tmp_path / "logs" / "sup").glob("toybox_greedy-v1_s3_*")
+    s = json.loads((run / "summary.json").read_text())
+    vetoes = s["supervisor"]["by_action"].get("veto", 0)
+    assert vetoes >= 2, s["supervisor"]
+    t_vetoes = [json.loads(d)["t_s"] for _, _, d in messages(run / "run.mcap", ["/supervisor"])
+                if json.loads(d)["action"] == "veto"]
+    gaps = [b - a for a, b in zip(t_vetoes, t_vetoes[1:], strict=False) if b - a > 0]
+    assert gaps and min(gaps) >= VETO_HOLD_S - 1e-6, t_vetoes  # at most one question per hold, never per step
+    assert s["end_reason"] == "deadlock" and s["deadlock"]["blocker"] == "supervisor", s.get("deadlock")
