@@ -271,14 +271,19 @@ class Twin:
         # Everything from the first file opened is inside the try: an interrupt while the logs open still
         # closes what was opened and writes a summary marked interrupted.
         try:
-            self._open_logs()
-            self._estimate_s = self._estimate()
-            # The real-time factor is the co-simulation's: from the first macro step to the closed logs. Opening
-            # the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
-            self.setup_s = time.perf_counter() - setup0
-            wall0 = time.perf_counter()
-            self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
             with self._interrupts_deferred():
+                self._open_logs()
+                self.check_interrupt()
+                self._raise_now = True  # the estimate writes nothing: an interrupt may stop it at once
+                try:
+                    self._estimate_s = self._estimate()
+                finally:
+                    self._raise_now = False
+                # The real-time factor is the co-simulation's: from the first macro step to the closed logs.
+                # Opening the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
+                self.setup_s = time.perf_counter() - setup0
+                wall0 = time.perf_counter()
+                self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
                 reason = self._loop(progress)
         except KeyboardInterrupt:
             interrupted = True
@@ -310,15 +315,19 @@ class Twin:
 
     @contextlib.contextmanager
     def _interrupts_deferred(self):
-        """SIGINT/SIGTERM during the loop take effect at the next macro step (:meth:`check_interrupt`), never
-        inside a write: a KeyboardInterrupt raised in the middle of an MCAP record would cut it in half."""
+        """SIGINT/SIGTERM while the logs open and during the loop take effect at the next check
+        (:meth:`check_interrupt`: after the logs are open, every macro step), never inside a write: a
+        KeyboardInterrupt raised in the middle of the MCAP header or of a record would cut it in half."""
         self._stop_signal: int | None = None
+        self._raise_now = False
         if threading.current_thread() is not threading.main_thread():
             yield
             return
 
         def defer(signum, frame) -> None:  # noqa: ARG001
             self._stop_signal = signum
+            if self._raise_now:
+                raise KeyboardInterrupt
 
         old = {sig: signal.signal(sig, defer) for sig in (signal.SIGINT, signal.SIGTERM)}
         try:
