@@ -257,55 +257,48 @@ class Twin:
 
         ``progress(t, estimate)`` is called about once per simulated second.
         """
-        from twin.runfolder import DiskFull, is_disk_full, signals_held
+        from twin.runfolder import DiskFull, is_disk_full, signals_held, sigterm_as_interrupt
 
         interrupted = False
         reason = "finished"
-        previous = signal.getsignal(signal.SIGTERM)
-        try:
-            signal.signal(signal.SIGTERM, _raise_interrupt)
-        except ValueError:  # not the main thread
-            previous = None
         setup0 = time.perf_counter()
         wall0 = setup0
         # Everything from the first file opened is inside the try: an interrupt while the logs open still
         # closes what was opened and writes a summary marked interrupted.
-        try:
-            with self._interrupts_deferred():
-                self._open_logs()
-                self.check_interrupt()
-                self._raise_now = True  # the estimate writes nothing: an interrupt may stop it at once
-                try:
-                    self._estimate_s = self._estimate()
-                finally:
-                    self._raise_now = False
-                # The real-time factor is the co-simulation's: from the first macro step to the closed logs.
-                # Opening the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
-                self.setup_s = time.perf_counter() - setup0
-                wall0 = time.perf_counter()
-                self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
-                reason = self._loop(progress)
-        except KeyboardInterrupt:
-            interrupted = True
-            reason = "interrupted"
-        except BaseException as exc:
-            interrupted = True
-            full = is_disk_full(exc)
-            reason = (f"incomplete: disk full ({getattr(exc, 'strerror', None) or exc})" if full
-                      else f"error: {type(exc).__name__}: {exc}")
-            with signals_held():
-                try:
-                    self._finish(wall0, interrupted, reason)
-                except OSError as exc2:
-                    if not (full and is_disk_full(exc2)):
-                        raise
-            if full:
-                raise DiskFull(f"disk full while recording ({getattr(exc, 'strerror', None) or exc}); what was "
-                               "written stays readable, the summary is marked incomplete") from None
-            raise
-        finally:
-            if previous is not None:
-                signal.signal(signal.SIGTERM, previous)
+        with sigterm_as_interrupt():
+            try:
+                with self._interrupts_deferred():
+                    self._open_logs()
+                    self.check_interrupt()
+                    self._raise_now = True  # the estimate writes nothing: an interrupt may stop it at once
+                    try:
+                        self._estimate_s = self._estimate()
+                    finally:
+                        self._raise_now = False
+                    # The real-time factor is the co-simulation's: from the first macro step to the closed logs.
+                    # Opening the logs (imports, the URDF's meshes into the .rrd) is start-up, reported as setup_s.
+                    self.setup_s = time.perf_counter() - setup0
+                    wall0 = time.perf_counter()
+                    self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
+                    reason = self._loop(progress)
+            except KeyboardInterrupt:
+                interrupted = True
+                reason = "interrupted"
+            except BaseException as exc:
+                interrupted = True
+                full = is_disk_full(exc)
+                reason = (f"incomplete: disk full ({getattr(exc, 'strerror', None) or exc})" if full
+                          else f"error: {type(exc).__name__}: {exc}")
+                with signals_held():
+                    try:
+                        self._finish(wall0, interrupted, reason)
+                    except OSError as exc2:
+                        if not (full and is_disk_full(exc2)):
+                            raise
+                if full:
+                    raise DiskFull(f"disk full while recording ({getattr(exc, 'strerror', None) or exc}); what was "
+                                   "written stays readable, the summary is marked incomplete") from None
+                raise
         with signals_held():
             summary = self._finish(wall0, interrupted, reason)
         if getattr(self, "_disk_full", None) is not None:
@@ -1099,7 +1092,3 @@ def _clock(n: int, h: float) -> float:
     """Simulated time of step ``n``: from the integer counter, rounded to the nanosecond so that logged
     times read as the grid they are (0.29 s, not 0.29000000000000004 s)."""
     return round(n * h, 9)
-
-
-def _raise_interrupt(signum, frame) -> None:  # noqa: ARG001
-    raise KeyboardInterrupt

@@ -336,22 +336,28 @@ def test_client_reports_a_missing_server() -> None:
         FoxgloveClient("ws://127.0.0.1:9", timeout=0.5)
 
 
-def test_a_sweep_runs_a_policy_per_episode(tmp_path) -> None:
+def _policy_sweep(tmp_path: Path, supervisors: list[str], seed: int, max_sim_time: float) -> Path:
+    """A one-seed toybox/greedy-v1 sweep with a ``supervisor`` grid axis, run with `twin experiment`; its folder."""
     sweep = tmp_path / "sup.toml"
+    axis = ", ".join(f'"{x}"' for x in supervisors)
     sweep.write_text(f'''name = "sup"
 engine = "twin"
 planners = ["greedy-v1"]
 scenarios = ["toybox"]
-seeds = [0]
+seeds = [{seed}]
 mcap = true
-max_sim_time = 12.0
+max_sim_time = {max_sim_time}
 [grid]
-supervisor = ["none", "{ROOT / "sweeps" / "policies" / "demo.toml"}"]
+supervisor = [{axis}]
 ''')
     res = subprocess.run([*TWIN, "experiment", str(sweep), "--logs", str(tmp_path / "logs"), "--workers", "1"],
                          cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert res.returncode in (0, 3), res.stderr
-    folder = tmp_path / "logs" / "sup"
+    return tmp_path / "logs" / "sup"
+
+
+def test_a_sweep_runs_a_policy_per_episode(tmp_path) -> None:
+    folder = _policy_sweep(tmp_path, ["none", str(ROOT / "sweeps" / "policies" / "demo.toml")], 0, 12.0)
     plain = json.loads((folder / "toybox_greedy-v1_s0_supervisor=none" / "summary.json").read_text())
     sup = json.loads((folder / "toybox_greedy-v1_s0_supervisor=demo" / "summary.json").read_text())
     assert "supervisor" not in plain
@@ -381,21 +387,8 @@ def test_a_vetoed_pairing_is_not_asked_again_at_every_step(tmp_path) -> None:
     the rounds for VETO_HOLD_S (not re-proposed every 10 ms), and the deadlock names the supervisor."""
     from twin.orchestrator import VETO_HOLD_S
 
-    sweep = tmp_path / "sup.toml"
-    sweep.write_text(f'''name = "sup"
-engine = "twin"
-planners = ["greedy-v1"]
-scenarios = ["toybox"]
-seeds = [3]
-mcap = true
-max_sim_time = 200.0
-[grid]
-supervisor = ["{ROOT / "sweeps" / "policies" / "cautious.toml"}"]
-''')
-    res = subprocess.run([*TWIN, "experiment", str(sweep), "--logs", str(tmp_path / "logs"), "--workers", "1"],
-                         cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert res.returncode in (0, 3), res.stderr
-    (run,) = (tmp_path / "logs" / "sup").glob("toybox_greedy-v1_s3_*")
+    folder = _policy_sweep(tmp_path, [str(ROOT / "sweeps" / "policies" / "cautious.toml")], 3, 200.0)
+    (run,) = folder.glob("toybox_greedy-v1_s3_*")
     s = json.loads((run / "summary.json").read_text())
     vetoes = s["supervisor"]["by_action"].get("veto", 0)
     assert vetoes >= 2, s["supervisor"]

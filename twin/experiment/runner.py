@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import contextlib
 import shutil
-import signal
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,6 +11,7 @@ from typing import Any
 from twin.experiment import backends, results
 from twin.experiment.episode import is_finished
 from twin.experiment.sweep import Episode, Sweep, load_sweep
+from twin.runfolder import sigterm_as_interrupt
 
 
 @dataclass
@@ -76,7 +75,7 @@ def run_sweep(sweep: Sweep | str | Path, *, logs: str | Path = "logs", backend: 
     if specs:
         stream = backends.run_local(specs, n_workers) if backend == "local" else \
             backends.run_ray(specs, workers, address)
-        with _sigterm_interrupts():
+        with sigterm_as_interrupt():
             _consume(stream, report, len(episodes), progress, f"{sweep.name} ({backend}, {sweep.engine})")
     report.wall_s = time.perf_counter() - t0
     df = results.table(sweep, episodes)
@@ -90,23 +89,6 @@ def run_sweep(sweep: Sweep | str | Path, *, logs: str | Path = "logs", backend: 
         for p in expected:
             report.files[p.stem + ".png"] = p
     return report
-
-
-@contextlib.contextmanager
-def _sigterm_interrupts():
-    """SIGTERM (``docker stop``) ends a sweep the way Ctrl-C does: workers stopped, finished episodes kept."""
-    def handler(signum, frame):  # noqa: ARG001
-        raise KeyboardInterrupt
-
-    try:
-        previous = signal.signal(signal.SIGTERM, handler)
-    except ValueError:  # not the main thread
-        yield
-        return
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
 
 
 def _consume(stream, report: SweepReport, total: int, progress: bool, label: str) -> None:
