@@ -439,7 +439,7 @@ class Twin:
         pose, no task ends and no decision is due. The master skips them in one go and lands on the step
         of the earliest event, so decisions happen at the same simulated times as in lock-step."""
         if (self.emulator is None or self.supervisor is not None or self._robot_result is not None or self._task_event
-                or self._stop_reason is not None or not self._human_quiet()):
+                or self._stop_reason is not None or self.driver.busy or not self._human_quiet()):
             return 0
         if self._needs_aside():
             return 0
@@ -896,6 +896,8 @@ class Twin:
             # The arm holds its last reference: nothing for the controller to do, physics only.
             self.cell.step(sub)
             sub = 0
+        elif result is None and self.executor.play(sub, override):
+            sub = 0  # the whole macro step only played the current move: no phase ended in it
         for k in range(sub):
             tk = _clock(n * sub + k + 1, self.cell.timestep)
             status = self.executor.step(tk, override)

@@ -50,6 +50,14 @@ class ScrewdriverAction:
             self.driver.send_engage(task.id, task.condition, t)
         self.handle = self.driver.begin_unscrew(task.id, self.torque_limit, self.turns, t, speed_rpm=SPEED_RPM)
 
+    def quiet_until(self) -> float | None:
+        """While the job runs nothing changes here until the driver hears the device's outcome, and the
+        driver hears frames only when the master exchanges them, between macro steps: the arm may hold
+        its pose unstepped until then (the CAN link itself keeps its own rate)."""
+        if self.handle is None or self.handle.outcome is not None:
+            return None
+        return float("inf")
+
     def step(self, t: float) -> TaskOutcome | None:
         out = self.handle.outcome if self.handle is not None else None
         if out is None:

@@ -144,3 +144,43 @@ def test_override_limits_that_break_the_jerk_budget_are_refused(kin):
 
     with pytest.raises(ValueError):
         JointMotion(kin, kin.home, override_limits=OverrideLimits(rate=20.0, rate_change=400.0))
+
+
+@pytest.mark.parametrize("path", [False, True])
+def test_play_gives_the_references_of_as_many_updates(kin, path):
+    """``play(k)`` (the master's batch of control cycles) and k ``update`` calls give the same references,
+    also while the override ramps; it refuses a batch that could reach the end of the move."""
+    q0, q1 = _poses(kin, 2, seed=11)
+
+    def started() -> JointMotion:
+        m = JointMotion(kin, q0, ee_speed=0.25)
+        if path:
+            assert m.plan_path(kin.line(q0, kin.tcp_position(q0) + np.array([0.0, 0.0, -0.05]))[1]).ok
+        else:
+            assert m.plan(q1).ok
+        return m
+
+    overrides = [1.0] * 40 + [0.3] * 60 + [0.0] * 50 + [1.0] * 10_000
+    one, batch = started(), started()
+    n, played = 0, 0
+    while True:
+        k = 5
+        ref = batch.play(k, overrides[n])
+        if ref is None:
+            s_b = batch.update(overrides[n])
+            s_o = one.update(overrides[n])
+            assert np.array_equal(s_b.q, s_o.q) and np.array_equal(s_b.qdd, s_o.qdd)
+            n += 1
+            if s_o.finished:
+                break
+            continue
+        played += 1
+        for i in range(k):
+            s_o = one.update(overrides[n])
+            assert not s_o.finished
+            np.testing.assert_allclose(ref[0][i], s_o.q, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(ref[1][i], s_o.qd, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(ref[2][i], s_o.qdd, rtol=0, atol=1e-9)
+        n += k
+    assert played > 10
+    assert batch.finished and np.array_equal(batch.last.q, one.last.q)

@@ -50,7 +50,6 @@ moves the tip faster than the cap (a test samples it densely).
 
 from __future__ import annotations
 
-import bisect
 from dataclasses import dataclass
 from typing import Literal
 
@@ -310,19 +309,71 @@ class JointMotion:
 
     # --- online ---------------------------------------------------------------------
 
+    def steady(self, override: float = 1.0) -> bool:
+        """The trajectory clock already runs at ``override`` with no acceleration left: until the override
+        changes, each control cycle advances ``s`` by ``override * dt`` exactly, nothing else."""
+        target = float(min(max(override, 0.0), 1.0))
+        return self._clock_in.current_velocity[0] == target and self._clock_in.current_acceleration[0] == 0.0
+
+    def _tick_clock(self, target: float) -> tuple[float, float, float]:
+        """One control cycle of the trajectory clock: (s, r, r'), unclamped ``s``."""
+        cin = self._clock_in
+        if cin.current_velocity[0] == target and cin.current_acceleration[0] == 0.0:
+            # At its target with no acceleration the velocity-control profile is a straight line: the
+            # same answer as Ruckig's, without a round trip through it.
+            s = cin.current_position[0] + target * self.dt
+            cin.current_position = [s]
+            return s, target, 0.0
+        cin.target_velocity = [target]
+        self._clock.update(cin, self._clock_out)
+        self._clock_out.pass_to_input(cin)
+        out = self._clock_out
+        return out.new_position[0], min(max(out.new_velocity[0], 0.0), 1.0), out.new_acceleration[0]
+
+    def play(self, k: int, override: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``k`` control cycles in one go, when they cannot reach the end of the current move (the clock
+        runs at most at 1, so ``s + k dt`` short of the duration is enough). The clock still ticks once
+        per cycle (it may be ramping under the override); the profile is then evaluated for all ``k`` at
+        once. Returns the (k, 6) references ``q, qd, qdd``, the same as ``k`` calls of :meth:`update`,
+        or ``None`` when per-cycle updates are needed."""
+        if not self._planned or self._last.finished or k < 1:
+            return None
+        if self._clock_in.current_position[0] + (k + 1) * self.dt >= self._duration:
+            return None
+        target = float(min(max(override, 0.0), 1.0))
+        s = np.empty(k)
+        r = np.empty((k, 1))
+        r_dot = np.empty((k, 1))
+        for i in range(k):
+            s[i], r[i, 0], r_dot[i, 0] = self._tick_clock(target)
+        s = np.minimum(np.maximum(s, 0.0), self._duration)
+        if self._spline is None:
+            prof = [self._traj.at_time(float(x)) for x in s]
+            pos = np.array([p[0] for p in prof])
+            vel = np.array([p[1] for p in prof])
+            acc = np.array([p[2] for p in prof])
+        else:
+            prof = [self._traj1.at_time(float(x)) for x in s]
+            sig = np.clip([p[0][0] for p in prof], 0.0, 1.0)
+            sig_d = np.array([p[1][0] for p in prof])[:, None]
+            sig_dd = np.array([p[2][0] for p in prof])[:, None]
+            q0, q1, q2 = _cubic_many(self._spline, sig)
+            pos, vel, acc = q0, q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
+        qd = vel * r
+        qdd = acc * r * r + vel * r_dot
+        self._s = float(s[-1])
+        self._last = MotionSample(pos[-1], qd[-1], qdd[-1], self._s, float(r[-1, 0]), False)
+        return pos, qd, qdd
+
     def update(self, override: float = 1.0) -> MotionSample:
         """One control cycle: advance the trajectory clock at the filtered override."""
         target = float(min(max(override, 0.0), 1.0))
-        self._clock_in.target_velocity = [target]
-        self._clock.update(self._clock_in, self._clock_out)
-        self._clock_out.pass_to_input(self._clock_in)
-        r = min(max(self._clock_out.new_velocity[0], 0.0), 1.0)
-        r_dot = self._clock_out.new_acceleration[0]
+        s_clock, r, r_dot = self._tick_clock(target)
         if not self._planned or self._last.finished:
             q = self._q_goal.copy()
             self._last = MotionSample(q, np.zeros(6), np.zeros(6), self._s, r, True)
             return self._last
-        s = min(max(self._clock_out.new_position[0], 0.0), self._duration)
+        s = min(max(s_clock, 0.0), self._duration)
         pos, vel_a, acc_a = self._profile(s)
         finished = s >= self._duration
         q = self._q_goal.copy() if finished else pos
@@ -336,10 +387,17 @@ class JointMotion:
 def _cubic_at(spline: CubicSpline, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Value, first and second derivative of a cubic ``spline`` at ``x`` inside its breakpoints: the
     piecewise polynomial evaluated directly (scipy's call costs ~10 us each, three per control cycle)."""
+    q0, q1, q2 = _cubic_many(spline, np.array([float(x)]))
+    return q0[0], q1[0], q2[0]
+
+
+def _cubic_many(spline: CubicSpline, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_cubic_at` at every point of ``x`` (inside the breakpoints): (len(x), 6) each."""
     bp = spline.x
-    i = min(max(bisect.bisect_right(bp, x) - 1, 0), len(bp) - 2)
-    dx = float(x - bp[i])
-    d2 = dx * dx
-    basis = np.array([[d2 * dx, d2, dx, 1.0], [3.0 * d2, 2.0 * dx, 1.0, 0.0], [6.0 * dx, 2.0, 0.0, 0.0]])
-    out = basis @ spline.c[:, i]
-    return out[0], out[1], out[2]
+    i = np.clip(np.searchsorted(bp, x, side="right") - 1, 0, len(bp) - 2)
+    dx = (x - bp[i])[:, None]
+    c = spline.c[:, i]  # (4, len(x), 6)
+    q0 = ((c[0] * dx + c[1]) * dx + c[2]) * dx + c[3]
+    q1 = (3.0 * c[0] * dx + 2.0 * c[1]) * dx + c[2]
+    q2 = 6.0 * c[0] * dx + 2.0 * c[1]
+    return q0, q1, q2

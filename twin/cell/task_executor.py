@@ -208,6 +208,22 @@ class RobotTaskExecutor:
         fn = getattr(self._tool, "quiet_until", None)
         return fn() if fn is not None else None
 
+    def play(self, k: int, override: float = 1.0) -> bool:
+        """``k`` control cycles and physics steps in one go, when they only play the current move (no
+        phase ends in them and the override is steady, ``JointMotion.play``); the same references and
+        physics as ``k`` calls of :meth:`step` each followed by one physics step. False: nothing done."""
+        if self._phase not in MOTION_PHASES:
+            return False
+        ref = self.motion.play(k, override)
+        if ref is None:
+            return False
+        q, qd, qdd = ref
+        cell = self.cell
+        for i in range(k):
+            cell.set_joint_targets(q[i], qd[i], qdd[i])
+            cell.step(1)
+        return True
+
     def step(self, t: float, override: float = 1.0) -> ExecutorStatus:
         """One control cycle at simulated time ``t`` under the safety ``override``."""
         sample = self.motion.update(override)
