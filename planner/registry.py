@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Mapping
-from importlib.metadata import entry_points
 from typing import Any
 
 from hrc_errors import UserError
 from planner.base import Planner
+from planner.plugins import discovered
 
 GROUP = "hrc_twin.planners"
 
@@ -35,10 +35,7 @@ class PlannerError(UserError):
 
 
 def _discovered() -> dict[str, str]:
-    found = dict(BUILTIN)
-    for ep in entry_points(group=GROUP):
-        found[ep.name] = ep.value
-    return found
+    return discovered(GROUP, BUILTIN)
 
 
 def available_planners() -> list[str]:

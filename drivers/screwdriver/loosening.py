@@ -29,7 +29,7 @@ the same breakaway, however often it is tried; the noise of each attempt is seed
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -71,6 +71,9 @@ class LooseningState:
     theta_deg: float = 0.0
     broken: bool = False
     theta_break_deg: float = 0.0
+    # The torque noise, drawn from ``rng`` in blocks: the same numbers, in the same order, as one draw per
+    # tick (a job's generator serves nothing else), without a generator call every millisecond.
+    _noise: list[float] = field(default_factory=list)
 
     @property
     def released_deg(self) -> float:
@@ -90,4 +93,6 @@ class LooseningState:
             return s.breakaway_nm
         decay = math.exp(-self.released_deg / DECAY_DEG)
         base = s.running_nm + (s.breakaway_nm - s.running_nm) * decay
-        return max(0.0, base * (1.0 + NOISE_REL * float(self.rng.standard_normal())))
+        if not self._noise:
+            self._noise = self.rng.standard_normal(256).tolist()[::-1]
+        return max(0.0, base * (1.0 + NOISE_REL * self._noise.pop()))

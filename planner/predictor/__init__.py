@@ -11,6 +11,7 @@ from typing import Any
 
 from hrc_errors import UserError
 from planner.domain import Product
+from planner.plugins import discovered
 from planner.predictor.base import HumanPredictor, NonePredictor, Prediction, sector_angle, sector_of
 
 GROUP = "hrc_twin.predictors"
@@ -34,12 +35,7 @@ class PredictorError(UserError, ValueError):
 
 
 def _discovered() -> dict[str, str]:
-    from importlib.metadata import entry_points
-
-    found = dict(BUILTIN)
-    for ep in entry_points(group=GROUP):
-        found[ep.name] = ep.value
-    return found
+    return discovered(GROUP, BUILTIN)
 
 
 def known_predictors() -> list[str]:

@@ -31,22 +31,33 @@ def check_reachability(
         approach_height: as ``RobotTaskExecutor``.
         clearance_z: as ``RobotTaskExecutor`` (default highest task + 0.05 m).
     """
-    kin = kin or Kinematics(product.cell.robot_base)
     tops = [t.position[2] for t in product.tasks]
     floor_z = (max(tops) + 0.05 if tops else 0.0) if clearance_z is None else clearance_z
+    points = tuple((t.id, t.name, tuple(map(float, t.position))) for t in product.tasks if robot_may_do(t, product.cell))
+    key = (product.name, tuple(map(float, product.cell.robot_base)), points, float(approach_height), float(floor_z),
+           None if kin is None else kin.ranges.tobytes())
+    if key not in _CHECKED:
+        # A pure function of the key: a sweep checks its product once per process, not once per episode.
+        _CHECKED[key] = _check(key, kin or Kinematics(product.cell.robot_base))
+    return list(_CHECKED[key])
+
+
+_CHECKED: dict[tuple, tuple[str, ...]] = {}
+
+
+def _check(key: tuple, kin: Kinematics) -> tuple[str, ...]:
+    name, _, points, approach_height, floor_z, _ = key
     problems: list[str] = []
-    for task in product.tasks:
-        if not robot_may_do(task, product.cell):
-            continue
-        p = np.asarray(task.position, dtype=float)
+    for tid, tname, pos in points:
+        p = np.asarray(pos, dtype=float)
         where = f"({p[0]:.3f}, {p[1]:.3f}, {p[2]:.3f}) m"
         app = kin.solve_down([p[0], p[1], max(p[2] + approach_height, floor_z)], kin.home)
         if not app.ok:
             problems.append(
-                f"{product.name}: task {task.id} ({task.name}): approach pose above {where} is {app.status} for the robot"
+                f"{name}: task {tid} ({tname}): approach pose above {where} is {app.status} for the robot"
             )
             continue
         tip = kin.solve_down(p, app.q)
         if not tip.ok:
-            problems.append(f"{product.name}: task {task.id} ({task.name}): task point {where} is {tip.status} for the robot")
-    return problems
+            problems.append(f"{name}: task {tid} ({tname}): task point {where} is {tip.status} for the robot")
+    return tuple(problems)

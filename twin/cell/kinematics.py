@@ -113,10 +113,9 @@ class Kinematics:
 
     def tcp_jacobian(self, q: np.ndarray) -> np.ndarray:
         """6x6 Jacobian of the tip (linear rows first), world-aligned axes."""
-        q = np.asarray(q, dtype=float)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        return pin.getFrameJacobian(self.model, self.data, self.tcp_frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        # One pass for the tip alone; it also leaves the tip's placement in data.oMf (the IK reads it).
+        return pin.computeFrameJacobian(self.model, self.data, np.asarray(q, dtype=float), self.tcp_frame,
+                                        pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
 
     def tcp_velocity(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """World linear velocity of the tip."""

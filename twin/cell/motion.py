@@ -50,6 +50,8 @@ moves the tip faster than the cap (a test samples it densely).
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 from typing import Literal
 
@@ -153,7 +155,7 @@ class JointMotion:
         self._traj = Trajectory(6)
         self._otg1 = Ruckig(1)
         self._traj1 = Trajectory(1)
-        self._spline: CubicSpline | None = None
+        self._spline: _Piecewise | None = None
         self._duration = 0.0
         self._q_goal = np.asarray(q0, dtype=float).copy()
         self._q_start = self._q_goal.copy()
@@ -173,6 +175,8 @@ class JointMotion:
         self._clock_in.target_acceleration = [0.0]
         self._s = 0.0
         self._last = MotionSample(self._q_goal.copy(), np.zeros(6), np.zeros(6), 0.0, 1.0, True)
+        self._speed_of: MotionSample | None = None
+        self._speed = 0.0
 
     # --- planning -------------------------------------------------------------------
 
@@ -198,7 +202,12 @@ class JointMotion:
 
     def tcp_speed(self) -> float:
         """Commanded TCP speed of the last sample, m/s (for the safety monitor)."""
-        return float(np.linalg.norm(self.kin.tcp_velocity(self._last.q, self._last.qd)))
+        last = self._last
+        if self._speed_of is not last:  # asked several times per macro step, computed once per sample
+            v = self.kin.tcp_velocity(last.q, last.qd)
+            self._speed = math.sqrt(float(v @ v))
+            self._speed_of = last
+        return self._speed
 
     def path_speed_bound(self, q_from: np.ndarray, q_to: np.ndarray) -> float:
         """``max_sigma |J_v(q(sigma)) (q_to - q_from)|``: TCP speed per unit path rate."""
@@ -294,7 +303,7 @@ class JointMotion:
         result = self._otg1.calculate(inp, self._traj1)
         if result not in (Result.Working, Result.Finished):
             return PlanResult("error", message=f"ruckig: {result.name}")
-        self._spline = spline
+        self._spline = _Piecewise(spline)
         return self._started(qs[0], qs[-1], float(self._traj1.duration))
 
     def _profile(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -341,28 +350,30 @@ class JointMotion:
         if self._clock_in.current_position[0] + (k + 1) * self.dt >= self._duration:
             return None
         target = float(min(max(override, 0.0), 1.0))
-        s = np.empty(k)
-        r = np.empty((k, 1))
-        r_dot = np.empty((k, 1))
-        for i in range(k):
-            s[i], r[i, 0], r_dot[i, 0] = self._tick_clock(target)
-        s = np.minimum(np.maximum(s, 0.0), self._duration)
+        tick = self._tick_clock
+        clock = [tick(target) for _ in range(k)]
+        s = [min(max(c[0], 0.0), self._duration) for c in clock]
+        full_speed = all(c[1] == 1.0 and c[2] == 0.0 for c in clock)
         if self._spline is None:
-            prof = [self._traj.at_time(float(x)) for x in s]
-            pos = np.array([p[0] for p in prof])
-            vel = np.array([p[1] for p in prof])
-            acc = np.array([p[2] for p in prof])
+            at = self._traj.at_time
+            prof = np.array([at(x) for x in s])  # (k, 3, 6): position, velocity, acceleration
+            pos, vel, acc = prof[:, 0], prof[:, 1], prof[:, 2]
         else:
-            prof = [self._traj1.at_time(float(x)) for x in s]
-            sig = np.clip([p[0][0] for p in prof], 0.0, 1.0)
-            sig_d = np.array([p[1][0] for p in prof])[:, None]
-            sig_dd = np.array([p[2][0] for p in prof])[:, None]
-            q0, q1, q2 = _cubic_many(self._spline, sig)
+            at = self._traj1.at_time
+            prof = [at(x) for x in s]
+            sig_d = np.array([p[1] for p in prof])  # (k, 1)
+            sig_dd = np.array([p[2] for p in prof])
+            q0, q1, q2 = _cubic_many(self._spline, [min(max(p[0][0], 0.0), 1.0) for p in prof])
             pos, vel, acc = q0, q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
-        qd = vel * r
-        qdd = acc * r * r + vel * r_dot
-        self._s = float(s[-1])
-        self._last = MotionSample(pos[-1], qd[-1], qdd[-1], self._s, float(r[-1, 0]), False)
+        if full_speed:  # r = 1, r' = 0: the profile's own derivatives (the products below, exactly)
+            qd, qdd = vel, acc
+        else:
+            r = np.array([[c[1]] for c in clock])
+            r_dot = np.array([[c[2]] for c in clock])
+            qd = vel * r
+            qdd = acc * r * r + vel * r_dot
+        self._s = s[-1]
+        self._last = MotionSample(pos[-1], qd[-1], qdd[-1], self._s, clock[-1][1], False)
         return pos, qd, qdd
 
     def update(self, override: float = 1.0) -> MotionSample:
@@ -384,20 +395,43 @@ class JointMotion:
         return self._last
 
 
-def _cubic_at(spline: CubicSpline, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+class _Piecewise:
+    """A cubic spline's breakpoints and coefficients as plain arrays: scipy's ``x`` and ``c`` are
+    properties that convert on every access, which a 2 ms control cycle cannot afford."""
+
+    __slots__ = ("bp", "c", "last")
+
+    def __init__(self, spline: CubicSpline):
+        self.bp = [float(v) for v in spline.x]
+        self.c = np.array(spline.c)  # (4, pieces, 6)
+        self.last = len(self.bp) - 2
+
+    def piece(self, x: float) -> int:
+        return min(max(bisect.bisect_right(self.bp, x) - 1, 0), self.last)
+
+
+def _cubic_at(spline: _Piecewise, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Value, first and second derivative of a cubic ``spline`` at ``x`` inside its breakpoints: the
     piecewise polynomial evaluated directly (scipy's call costs ~10 us each, three per control cycle)."""
-    q0, q1, q2 = _cubic_many(spline, np.array([float(x)]))
-    return q0[0], q1[0], q2[0]
+    i = spline.piece(x)
+    dx = float(x) - spline.bp[i]
+    d2 = dx * dx
+    basis = np.array([[d2 * dx, d2, dx, 1.0], [3.0 * d2, 2.0 * dx, 1.0, 0.0], [6.0 * dx, 2.0, 0.0, 0.0]])
+    out = basis @ spline.c[:, i]
+    return out[0], out[1], out[2]
 
 
-def _cubic_many(spline: CubicSpline, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_cubic_at` at every point of ``x`` (inside the breakpoints): (len(x), 6) each."""
-    bp = spline.x
-    i = np.clip(np.searchsorted(bp, x, side="right") - 1, 0, len(bp) - 2)
-    dx = (x - bp[i])[:, None]
-    c = spline.c[:, i]  # (4, len(x), 6)
-    q0 = ((c[0] * dx + c[1]) * dx + c[2]) * dx + c[3]
-    q1 = (3.0 * c[0] * dx + 2.0 * c[1]) * dx + c[2]
-    q2 = 6.0 * c[0] * dx + 2.0 * c[1]
-    return q0, q1, q2
+def _cubic_many(spline: _Piecewise, x: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_cubic_at` at every point of the increasing ``x``: (len(x), 6) each. A batch of control
+    cycles nearly always lies on one polynomial piece: then one product of the bases with its
+    coefficients; across a breakpoint, point by point."""
+    lo, hi = spline.piece(x[0]), spline.piece(x[-1])
+    if lo != hi:
+        rows = [_cubic_at(spline, v) for v in x]
+        return tuple(np.array([r[j] for r in rows]) for j in range(3))  # type: ignore[return-value]
+    b = spline.bp[lo]
+    dxs = [v - b for v in x]
+    basis = np.array([[[d * d * d, d * d, d, 1.0] for d in dxs], [[3.0 * d * d, 2.0 * d, 1.0, 0.0] for d in dxs],
+                      [[6.0 * d, 2.0, 0.0, 0.0] for d in dxs]])
+    out = basis @ spline.c[:, lo]
+    return out[0], out[1], out[2]

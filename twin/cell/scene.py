@@ -408,6 +408,23 @@ class Cell:
             mujoco.mj_mulM(self.model, d, self._force, self._acc)
             d.qfrc_applied[dof] = self._force[dof]
 
+    def play(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+        """One physics step per row of the (k, 6) references: :meth:`set_joint_targets` then ``mj_step``,
+        with the lookups done once for the batch."""
+        m, d, dof = self.model, self.data, self._ix_dof
+        ctrl, frc, acc, force = d.ctrl, d.qfrc_applied, self._acc, self._force
+        ip, iv = self._ix_pos, self._ix_vel
+        step, mul = mujoco.mj_step, mujoco.mj_mulM
+        acc.fill(0.0)
+        for i in range(len(q)):
+            ctrl[ip] = q[i]
+            ctrl[iv] = qd[i]
+            acc[dof] = qdd[i]
+            mul(m, d, force, acc)
+            frc[dof] = force[dof]
+            step(m, d)
+        self._steps += len(q)
+
     def joint_targets(self) -> np.ndarray:
         return self.data.ctrl[self._act_pos].copy()
 

@@ -217,11 +217,7 @@ class RobotTaskExecutor:
         ref = self.motion.play(k, override)
         if ref is None:
             return False
-        q, qd, qdd = ref
-        cell = self.cell
-        for i in range(k):
-            cell.set_joint_targets(q[i], qd[i], qdd[i])
-            cell.step(1)
+        self.cell.play(*ref)
         return True
 
     def step(self, t: float, override: float = 1.0) -> ExecutorStatus:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+from planner.plugins import discovered
 from twin.events import CanFrame, Frame, Record
 
 
@@ -106,12 +107,7 @@ class SinkContext:
 
 
 def _discovered() -> dict[str, str]:
-    from importlib.metadata import entry_points
-
-    found = dict(BUILTIN)
-    for ep in entry_points(group=GROUP):
-        found[ep.name] = ep.value
-    return found
+    return discovered(GROUP, BUILTIN)
 
 
 def available_sinks() -> list[str]:
