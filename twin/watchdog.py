@@ -115,7 +115,9 @@ def aside_point(hand: Sequence[float], tool: Sequence[float], target: Sequence[f
             p = (min(max(hand[0] + s * ux, lo[0]), hi[0]), min(max(hand[1] + s * uy, lo[1]), hi[1]),
                  min(max(z, lo[2]), hi[2]))
             if distance_to_segment(p, tool, target) >= clear and math.dist(p[:2], tool[:2]) >= clear:
-                found.append((math.dist(p, hand), k, p))
+                # Walked out in 2.5 cm steps, two directions often tie on the distance: rounded to the
+                # nanometre, the tie goes to the fan's order, not to the last bits of the hand position.
+                found.append((round(math.dist(p, hand), 9), k, p))
                 break
     if not found:
         return None

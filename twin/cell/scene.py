@@ -390,6 +390,14 @@ class Cell:
     def joint_velocities(self) -> np.ndarray:
         return self.data.qvel[self._dadr].copy()
 
+    # Joint speed below which the arm counts as at rest (rad/s): after a move the servo settles below it
+    # in about 0.25 s, and from there on a physics step moves the tool by less than 0.1 um.
+    REST_SPEED = 1e-6
+
+    def at_rest(self) -> bool:
+        """The arm's joints are still: skipping its physics steps while it holds changes nothing visible."""
+        return float(np.max(np.abs(self.data.qvel[self._ix_dof]))) < self.REST_SPEED
+
     def set_joint_targets(self, q: np.ndarray, qd: np.ndarray | None = None, qdd: np.ndarray | None = None) -> None:
         """Servo references: joint positions and (optionally) velocities and accelerations.
 

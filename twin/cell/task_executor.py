@@ -200,7 +200,10 @@ class RobotTaskExecutor:
     def quiescent_until(self, override: float = 1.0) -> float | None:
         """Simulated time before which ``step`` would change nothing: ``inf`` when no task runs, the tool
         action's end while the arm holds the task point under a steady ``override``; ``None`` when the
-        next control cycle matters (the arm moves, is being slowed, or the tool talks to a device)."""
+        next control cycle matters (the arm moves, is being slowed, is still settling after a move, or
+        the tool talks to a device)."""
+        if not self.cell.at_rest():
+            return None  # the servo is still settling: a frozen arm would resume with its velocity
         if not self.status.busy:
             return float("inf")
         if self._phase != "tool" or self._tool is None or not self.motion.holding(override):
