@@ -25,18 +25,29 @@ ProgressFn = Callable[[str], None]
 
 
 def _twin_rtf(scenario: str, logging: bool, rerun: bool, seed: int = 0, planner: str = "greedy-v1",
-              lockstep: bool = False) -> dict[str, Any]:
+              lockstep: bool = False, repeats: int = 3) -> dict[str, Any]:
+    """The fastest of ``repeats`` identical runs, as the bare baseline is the fastest of three: on a shared
+    machine the minimum is the run least disturbed by others (every wall time is kept in ``walls_s``)."""
     from twin.config import resolve
     from twin.orchestrator import Twin
 
-    sc, cfg = resolve(scenario, planner=planner, seed=seed, logging=logging, rerun=rerun, lockstep=lockstep)
-    with tempfile.TemporaryDirectory() as tmp:
-        twin = Twin(sc, cfg, out_dir=Path(tmp) if logging else None)
-        s = twin.run()
-        cpu = twin.cpu_s  # from the first macro step to the closed logs, like the wall clock of rtf
-    # CPU seconds next to the wall clock: on a shared machine they say what the run itself cost.
-    return {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"],
-            "cpu_s": cpu, "rtf_cpu": s["sim_time_s"] / cpu if cpu > 0 else None, "makespan_s": s["makespan_s"]}
+    best: dict[str, Any] | None = None
+    walls = []
+    for _ in range(max(1, repeats)):
+        sc, cfg = resolve(scenario, planner=planner, seed=seed, logging=logging, rerun=rerun, lockstep=lockstep)
+        with tempfile.TemporaryDirectory() as tmp:
+            twin = Twin(sc, cfg, out_dir=Path(tmp) if logging else None)
+            s = twin.run()
+            cpu = twin.cpu_s  # from the first macro step to the closed logs, like the wall clock of rtf
+        walls.append(s["wall_s"])
+        # CPU seconds next to the wall clock: on a shared machine they say what the run itself cost.
+        run = {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"],
+               "cpu_s": cpu, "rtf_cpu": s["sim_time_s"] / cpu if cpu > 0 else None, "makespan_s": s["makespan_s"]}
+        if best is None or run["wall_s"] < best["wall_s"]:
+            best = run
+    assert best is not None
+    best["walls_s"] = walls
+    return best
 
 
 def _bare_mj_step(scenario: str, seconds: float) -> dict[str, Any]:

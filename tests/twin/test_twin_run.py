@@ -102,6 +102,14 @@ def test_independent_readers_accept_files(toybox_run) -> None:
     assert r.returncode == 0, r.stdout + r.stderr
     topics = {t for t, _, _ in messages(out / "run.mcap")}
     assert {"/tf", "/scene", "/log", "/planner/decision", "/kpi", "/can", "/human", "/events"} <= topics
+    # Every event is a line of the viewer's text log too (sent in columns, not one log call per line).
+    r = subprocess.run([str(RERUN), "rrd", "print", "-v", str(out / "run.rrd")], capture_output=True, text=True,
+                       env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("Chunk(")]
+    rows = sum(int(ln.split(" with ")[1].split(" rows")[0]) for ln in lines
+               if ln.split(" - ")[1] in ("/log/events", "/log/decisions"))
+    assert rows == sum(1 for t, _, _ in messages(out / "run.mcap") if t == "/events") > 10
     meta = metadata(out / "run.mcap")
     assert json.loads(meta["scenario"]["toml"])["product"]["name"] == "toybox"
     assert json.loads(meta["config"]["planner"]) == "greedy-v1"

@@ -145,6 +145,7 @@ class McapSink:
         self._closed = False
         self._tf: FrameTransforms | None = None
         self._scene_msg: SceneUpdate | None = None
+        self._can_heads: dict[tuple, str] = {}
         self.messages = 0
         # ``tap(topic, log_time_ns, data)`` sees every message as written (the live server, ``twin.live``).
         self.tap = None
@@ -184,7 +185,20 @@ class McapSink:
         self._write("/log", t, log.SerializeToString())
 
     def can(self, frame: CanFrame) -> None:
-        self._json("/can", frame.t, frame.to_json())
+        # The device repeats the same few frames (idle status, heartbeat): the JSON of a frame without its
+        # time is kept per (id, data, direction), and "t_s" -- the last key in sorted order -- appended.
+        key = (frame.arbitration_id, frame.data, frame.direction, frame.name)
+        head = self._can_heads.get(key)
+        if head is None:
+            body = frame.to_json()
+            del body["t_s"]
+            if not body or max(body) >= "t_s":
+                self._json("/can", frame.t, frame.to_json())
+                return
+            head = json.dumps(body, separators=(",", ":"), sort_keys=True)[:-1] + ',"t_s":'
+            if len(self._can_heads) < 4096:
+                self._can_heads[key] = head
+        self._write("/can", frame.t, (head + json.dumps(frame.t) + "}").encode())
 
     def human(self, t: float, outputs: dict[str, float]) -> None:
         self._json("/human", t, {"t_s": t, **outputs})

@@ -60,6 +60,8 @@ class RerunSink:
         self._buf: dict[str, list] = {k: [] for k in ("t", "q", "hand", "tcp", "sr", "sep", "sp", "stop", "ovr")}
         self._last_states: dict[str, str] | None = None
         self._closed = False
+        self.live = serve is not None
+        self._texts: dict[str, list[tuple[float, str, str]]] = {}
 
     def start(self, meta: dict[str, Any]) -> None:
         rec = self.rec
@@ -91,12 +93,21 @@ class RerunSink:
         level = {1: rr.TextLogLevel.DEBUG, 2: rr.TextLogLevel.INFO, 3: rr.TextLogLevel.WARN,
                  4: rr.TextLogLevel.ERROR}.get(record.level, rr.TextLogLevel.INFO)
         path = "log/decisions" if isinstance(record, DecisionMade) else "log/events"
-        rec.log(path, rr.TextLog(record.text(), level=level))
+        text = record.text()
+        self._text(path, t, text, level)
         if isinstance(record, DecisionMade) and record.predicted_human:
             rec.log("world/predicted_hand", rr.Points3D([record.predicted_human], radii=0.008,
                                                         colors=[(120, 120, 255)]))
         if isinstance(record, (ProtectiveStop, SafetyViolation)):
-            rec.log("log/safety", rr.TextLog(record.text(), level=level))
+            self._text("log/safety", t, text, level)
+
+    def _text(self, path: str, t: float, text: str, level) -> None:
+        """A text-log line: at once to a live viewer, else kept and sent in columns with the frames (one
+        ``rr.log`` per line costs about 0.2 ms)."""
+        if self.live:
+            self.rec.log(path, rr.TextLog(text, level=level))
+            return
+        self._texts.setdefault(path, []).append((t, text, str(level)))
 
     def can(self, frame: CanFrame) -> None:
         return None  # CAN traffic goes to MCAP and can.log; the viewer shows it through the text log only.
@@ -127,7 +138,16 @@ class RerunSink:
         if len(b["t"]) >= FLUSH_EVERY:
             self._flush()
 
+    def _flush_texts(self) -> None:
+        for path, rows in self._texts.items():
+            if rows:
+                self.rec.send_columns(path, indexes=[rr.TimeColumn("sim_time", duration=[r[0] for r in rows])],
+                                      columns=rr.TextLog.columns(text=[r[1] for r in rows],
+                                                                 level=[r[2] for r in rows]))
+        self._texts = {}
+
     def _flush(self) -> None:
+        self._flush_texts()
         b = self._buf
         n = len(b["t"])
         if n == 0:
