@@ -8,7 +8,8 @@ one output, every port named on a wire declared by its component, and every
 declared output actually provided by the object (an injected human must answer
 ``outputs()`` with every field the others read). The master
 (:class:`twin.orchestrator.Twin`) then moves values along these wires, in a fixed
-order per macro step, and asks each component when it next needs a step.
+order per macro step, and asks each stepped component (``next_step``) for the
+first macro step it needs. The components themselves live in :mod:`twin.components`.
 
 ``TWIN_WIRING`` is the twin's diagram; docs/ARCHITECTURE.md draws it.
 """
@@ -113,6 +114,8 @@ HUMAN_OUTPUTS = ("hand", "hand_x", "hand_y", "hand_z", "hand_speed_now", "safety
 
 
 def _check_human(obj: Any) -> list[str]:
+    """The FMU adapter's ports, on the object a user may inject (the component wraps it as ``fmu``)."""
+    obj = getattr(obj, "fmu", obj)
     problems = [f"missing {m}()" for m in ("set_inputs", "do_step", "outputs", "outputs_dict", "terminate")
                 if not callable(getattr(obj, m, None))]
     if not hasattr(obj, "input_version"):
@@ -135,40 +138,43 @@ def _check_sinks(obj: Any) -> list[str]:
             if not callable(getattr(s, m, None))]
 
 
+# A component with ``next_step(n)`` is asked by the master for the first macro step it needs; the others
+# run when the master runs a step (safety, recording) or when something changed (round).
 SPECS: Mapping[str, ComponentSpec] = {s.name: s for s in (
-    ComponentSpec("human", ("order", "tool_position"), HUMAN_OUTPUTS,
+    ComponentSpec("human", ("order", "aside", "tool_position"), HUMAN_OUTPUTS,
                   "10 ms while the hand moves; one long doStep over a resting phase, up to next_event_s",
                   _check_human),
     ComponentSpec("robot", ("task", "speed_override", "hand"),
                   ("tcp", "tcp_speed", "joints", "link_poses", "phase", "outcome", "quiescent_until"),
-                  "2 ms substeps while the arm moves or is slowed; quiescent while it holds a pose",
-                  _has("tcp_position", "step", "joint_positions", "link_poses")),
-    ComponentSpec("executor", ("task", "speed_override"), ("phase", "outcome", "quiescent_until"),
-                  "with the robot", _has("start", "step", "quiescent_until", "status", "motion")),
+                  "2 ms substeps while the arm moves, is slowed or settles; quiescent while it holds a pose at rest",
+                  _has("tcp", "tcp_speed", "start", "advance", "next_step", "cell", "executor")),
     ComponentSpec("screwdriver", ("job",), ("job_outcome", "frames"),
                   "when a frame is due: every 10 ms while a job runs, else the device's idle status "
-                  "and heartbeat (100 ms)", _has("step", "drain_log", "begin_unscrew")),
+                  "and heartbeat (100 ms)", _has("due", "exchange", "exchange_between", "next_step", "action")),
     ComponentSpec("safety", ("hand", "hand_speed_now", "safety_range", "tcp", "tcp_speed"),
                   ("speed_override", "stops", "violations"),
                   "whenever either position can change; skipped steps are counted, not evaluated",
-                  _has("check")),
-    ComponentSpec("round", ("hand", "tcp", "tasks_done", "outcome"), ("order", "task", "predicted_human"),
-                  "when a worker is free and something changed (a task ended)", _has("decide", "observe")),
+                  _has("check", "safety_range", "monitor")),
+    ComponentSpec("round", ("hand", "tcp", "tasks_done", "outcome", "replan"), ("order", "task", "predicted_human"),
+                  "when a worker is free and something changed (a task started or ended, a veto expired, a "
+                  "re-plan)", _has("decide", "observe")),
     ComponentSpec("recorder", ("hand", "tcp", "joints", "link_poses", "speed_override", "frames", "phase",
                                "predicted_human"), (),
                   "/tf, /scene, /kpi 20 Hz and /human 10 Hz while what they show changes; events as they "
                   "happen", _check_sinks),
+    ComponentSpec("liveness", ("hand", "tcp", "stops"), ("aside", "replan", "deadlock"),
+                  "after every executed step; its watchdog deadline is a step the master never skips into",
+                  _has("next_step", "after_step", "after_skip")),
 )}
 
 TWIN_WIRING: tuple[tuple[str, str], ...] = (
     ("round.order", "human.order"),
+    ("liveness.aside", "human.aside"),  # step aside out of the robot's way (FMU command 3)
     ("robot.tcp", "human.tool_position"),
     ("round.task", "robot.task"),
     ("safety.speed_override", "robot.speed_override"),
     ("human.hand", "robot.hand"),  # the hand marker in the scene
-    ("round.task", "executor.task"),
-    ("safety.speed_override", "executor.speed_override"),
-    ("executor.phase", "screwdriver.job"),  # the tool action at the task point starts a job
+    ("robot.phase", "screwdriver.job"),  # the tool action at the task point starts a job
     ("human.hand", "safety.hand"),
     ("human.hand_speed_now", "safety.hand_speed_now"),
     ("human.safety_range", "safety.safety_range"),
@@ -177,15 +183,19 @@ TWIN_WIRING: tuple[tuple[str, str], ...] = (
     ("human.hand", "round.hand"),
     ("robot.tcp", "round.tcp"),
     ("human.tasks_done", "round.tasks_done"),
-    ("executor.outcome", "round.outcome"),
+    ("robot.outcome", "round.outcome"),
+    ("liveness.replan", "round.replan"),
     ("human.hand", "recorder.hand"),
     ("robot.tcp", "recorder.tcp"),
     ("robot.joints", "recorder.joints"),
     ("robot.link_poses", "recorder.link_poses"),
     ("safety.speed_override", "recorder.speed_override"),
     ("screwdriver.frames", "recorder.frames"),
-    ("executor.phase", "recorder.phase"),
+    ("robot.phase", "recorder.phase"),
     ("round.predicted_human", "recorder.predicted_human"),
+    ("human.hand", "liveness.hand"),
+    ("robot.tcp", "liveness.tcp"),
+    ("safety.stops", "liveness.stops"),
 )
 
 
