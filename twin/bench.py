@@ -42,7 +42,8 @@ def _twin_rtf(scenario: str, logging: bool, rerun: bool, seed: int = 0, planner:
         walls.append(s["wall_s"])
         # CPU seconds next to the wall clock: on a shared machine they say what the run itself cost.
         run = {"sim_s": s["sim_time_s"], "wall_s": s["wall_s"], "rtf": s["rtf"], "finished": s["finished"],
-               "cpu_s": cpu, "rtf_cpu": s["sim_time_s"] / cpu if cpu > 0 else None, "makespan_s": s["makespan_s"]}
+               "cpu_s": cpu, "rtf_cpu": s["sim_time_s"] / cpu if cpu > 0 else None, "makespan_s": s["makespan_s"],
+               "work": s.get("work", {})}
         if best is None or run["wall_s"] < best["wall_s"]:
             best = run
     assert best is not None
@@ -145,6 +146,12 @@ def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, sce
             "speedup_full": full["rtf"] / lf["rtf"], "speedup_nolog": bare_twin["rtf"] / ln["rtf"],
             "cpu_speedup_full": lf["cpu_s"] / full["cpu_s"], "cpu_speedup_nolog": ln["cpu_s"] / bare_twin["cpu_s"],
         }
+        # The same runs counted in component steps: what the event-driven master saves, free of the noise of
+        # a shared machine (each figure is lock-step's count over the event-driven one).
+        ev_w, ls_w = bare_twin["work"], ln["work"]
+        res["twin"]["work"] = {"event_driven": ev_w, "lockstep": ls_w,
+                               "saving": {k: ls_w[k] / ev_w[k] for k in ("executed_steps", "physics_steps", "fmu_steps",
+                                                                         "can_exchanges") if ev_w.get(k)}}
     say("FMU round trip")
     from twin.perf.fmu import bench_round_trip
 
@@ -200,6 +207,14 @@ def table_rows(res: dict[str, Any]) -> list[tuple[str, str, str]]:
                      f"{ls['ratio_nolog_to_bare']:.2f} / {ls['ratio_full_to_bare']:.2f}"))
         rows.append(("event-driven over lock-step, no logging / full", f"{ls['speedup_nolog']:.2f}x / "
                      f"{ls['speedup_full']:.2f}x", "-"))
+    work = tw.get("work")
+    if work:
+        e, lk = work["event_driven"], work["lockstep"]
+        for key, label in (("executed_steps", "macro steps run"), ("physics_steps", "MuJoCo steps"),
+                           ("fmu_steps", "FMU doStep calls"), ("can_exchanges", "CAN exchanges")):
+            if e.get(key):
+                rows.append((f"work: {label}, event-driven / lock-step", f"{e[key]} / {lk[key]}",
+                             f"{lk[key] / e[key]:.1f}x fewer"))
     fmu = res["fmu"]
     base = fmu.get("fmu2slave_us")
     if base:

@@ -136,6 +136,7 @@ class Twin:
         self.supervisor = None
         self.setup_s = 0.0
         self._estimate_s = 120.0
+        self._executed = self._skips = 0  # macro steps run one by one, stretches skipped in one go
         self.state = RunState.start(self.product, config.failure_cap)
         self.robot.safety = self.safety
         self.liveness = Liveness(self.state, self.human, self.robot, self.safety, timeout_s=config.watchdog_s,
@@ -144,7 +145,7 @@ class Twin:
                                             extra_sinks=self._extra_sinks)
         self.diagram = self._wire()
         # Asked in this order for the first step each needs; the cheapest answers first.
-        self._stepped = [self.diagram.systems[k] for k in ("screwdriver", "human", "liveness", "robot")]
+        self._stepped = [self.diagram.systems[k] for k in ("screwdriver", "human", "robot", "liveness")]
 
     # -- the components, for callers that reach into a run (the live supervisor, tests) -------------
     cell = property(lambda self: self.robot.cell)
@@ -400,11 +401,13 @@ class Twin:
         count, frames = self.link.exchange_between(n, n + k, h, self.recording.on)
         self.metrics.can_frames += count
         self.recording.after_skip(n, k, h, hout, tcp, v_r, status, frames)
+        self._skips += 1
 
     # -- one macro step -----------------------------------------------------------------
     def _step(self, n: int) -> None:
         h = self.h
         s = self.state
+        self._executed += 1
         t1 = _clock(n + 1, h)
         robot = self.robot
         # 2. human, seeing the tool where it is at t (one step old at t + h).
@@ -666,6 +669,14 @@ class Twin:
         }
 
 
+    def work(self) -> dict[str, int]:
+        """What the run cost in component steps: the event-driven master's saving over lock-step, counted
+        (deterministic, unlike the wall clock): macro steps on the clock, run one by one and skipped in
+        stretches, MuJoCo steps, FMU doStep calls and CAN exchanges."""
+        return {"macro_steps": self.metrics.steps, "executed_steps": self._executed, "skipped_stretches": self._skips,
+                "physics_steps": self.cell.steps, "fmu_steps": self.human.do_steps,
+                "can_exchanges": self.link.exchanges}
+
     def _emit(self, t: float, record: ev.Record) -> None:
         if self.recorder is not None:
             self.recorder.event(t, record)
@@ -693,6 +704,7 @@ class Twin:
                    "can_stats": self.link.stats,
                    "blocked": sorted(rules.blocked_closure(self.product, self.state.cap.tasks, self.state.done)),
                    "deadlock": self.liveness.deadlock,
+                   "work": self.work(),
                    **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {}),
                    **(self.supervisor.finish(self) if self.supervisor is not None else {})},
         )

@@ -48,6 +48,18 @@ def test_event_driven_matches_lockstep(pair) -> None:
     assert event["idle_time_s"] == lock["idle_time_s"]
 
 
+def test_event_driven_runs_only_the_steps_that_change_something(pair) -> None:
+    """The saving, counted: the components are stepped far less often than in lock-step, on the same clock."""
+    lock, event = pair
+    lw, ew = lock["work"], event["work"]
+    assert lw["macro_steps"] == ew["macro_steps"] == lw["executed_steps"] and lw["skipped_stretches"] == 0
+    assert lw["physics_steps"] == lw["macro_steps"] * 5 and lw["fmu_steps"] == lw["can_exchanges"] == lw["macro_steps"]
+    assert ew["executed_steps"] < lw["executed_steps"] and ew["skipped_stretches"] > 0
+    # Quiescent arm, resting hand, CAN frames only when due: each at least twice as rare as in lock-step.
+    for key in ("physics_steps", "fmu_steps", "can_exchanges"):
+        assert 2 * ew[key] < lw[key], key
+
+
 def test_event_driven_is_deterministic() -> None:
     a = _run("toybox", "greedy-v1", lockstep=False)
     b = _run("toybox", "greedy-v1", lockstep=False)

@@ -396,7 +396,8 @@ class Cell:
 
     def at_rest(self) -> bool:
         """The arm's joints are still: skipping its physics steps while it holds changes nothing visible."""
-        return float(np.max(np.abs(self.data.qvel[self._ix_dof]))) < self.REST_SPEED
+        v = self.data.qvel[self._ix_dof]
+        return bool(v.max() < self.REST_SPEED and -v.min() < self.REST_SPEED)
 
     def set_joint_targets(self, q: np.ndarray, qd: np.ndarray | None = None, qdd: np.ndarray | None = None) -> None:
         """Servo references: joint positions and (optionally) velocities and accelerations.

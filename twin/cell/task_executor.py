@@ -202,12 +202,13 @@ class RobotTaskExecutor:
         action's end while the arm holds the task point under a steady ``override``; ``None`` when the
         next control cycle matters (the arm moves, is being slowed, is still settling after a move, or
         the tool talks to a device)."""
+        if self._phase not in FINAL_PHASES and (self._phase != "tool" or self._tool is None
+                                                or not self.motion.holding(override)):
+            return None
         if not self.cell.at_rest():
             return None  # the servo is still settling: a frozen arm would resume with its velocity
-        if not self.status.busy:
+        if self._phase in FINAL_PHASES:
             return float("inf")
-        if self._phase != "tool" or self._tool is None or not self.motion.holding(override):
-            return None
         fn = getattr(self._tool, "quiet_until", None)
         return fn() if fn is not None else None
 

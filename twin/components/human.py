@@ -24,6 +24,7 @@ class HumanComponent:
         # Read at the first step (start): an injected human is checked for its ports by the diagram first.
         self.out = None
         self.hand = None
+        self.do_steps = 0  # FMU doStep calls (twin bench's work counts)
 
     def start(self) -> None:
         """At the first macro step: the outputs as the FMU gives them after initialisation."""
@@ -52,6 +53,7 @@ class HumanComponent:
         if self.t < t:
             self.fmu.set_inputs(robot_x=float(tool[0]), robot_y=float(tool[1]), robot_z=float(tool[2]))
             self.fmu.do_step(self.t, t - self.t)
+            self.do_steps += 1
             self.t = t
 
     def step(self, n: int, tool):
@@ -64,6 +66,7 @@ class HumanComponent:
         fmu = self.fmu
         fmu.set_inputs(robot_x=float(tool[0]), robot_y=float(tool[1]), robot_z=float(tool[2]))
         fmu.do_step(t, self.h)
+        self.do_steps += 1
         self.t = clock(n + 1, self.h)
         self.inputs_seen = fmu.input_version
         self.out = fmu.outputs()

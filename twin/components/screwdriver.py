@@ -32,6 +32,7 @@ class ScrewdriverLink:
                                       "process can reach it; use --bus udp_multicast or --bus socketcan")
         self.cfg = cfg
         self.lockstep = cfg.lockstep
+        self.exchanges = 0  # driver/device exchanges (twin bench's work counts)
         channel = cfg.channel()
         self.bus = open_bus(cfg.bus, channel)
         self.emulator = None
@@ -90,6 +91,7 @@ class ScrewdriverLink:
 
     def exchange(self, t: float, decode: bool) -> tuple[int, list[ev.CanFrame]]:
         """Device and driver at ``t``: (frames exchanged, the frames as log records when ``decode``)."""
+        self.exchanges += 1
         if self.emulator is not None:
             self.emulator.step(t)
         self.driver.step(t)
