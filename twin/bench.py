@@ -2,7 +2,11 @@
 
 The default set answers "how fast is the twin": real-time factor on ``hdd``
 with full logging (MCAP + Rerun), with no logging, and bare ``mj_step`` of the
-same compiled cell model, all in this process, plus the FMU round trip.
+same compiled cell model, all in this process, plus the FMU round trip. Each
+figure is the fastest of three runs, as the baseline is; next to the clock,
+``twin.work`` counts what the event-driven and the lock-step master did
+(macro steps run, MuJoCo steps, FMU doSteps, CAN exchanges), which no noisy
+neighbour changes.
 ``--all`` adds every room's figure: decision latency per planner, kinematic
 evaluator episodes per second, CAN round trip, MCAP messages per second and
 sweep throughput with 1 and 2 workers.
