@@ -29,6 +29,8 @@ class RobotComponent:
         self.motion = self.executor.motion
         self.result = None  # an outcome known at start (unreachable): reported at the next step
         self.safety = safety  # feeds speed_override (the wire safety.speed_override -> robot.speed_override)
+        self.dt = cell.timestep
+        self.substeps = int(round(h / self.dt))
 
     @property
     def busy(self) -> bool:
@@ -68,7 +70,7 @@ class RobotComponent:
         result = self.result
         self.result = None
         cell, ex = self.cell, self.executor
-        sub = int(round(self.h / cell.timestep))
+        sub = self.substeps
         was_busy = ex.status.busy
         if not self.lockstep and result is None:
             until = ex.quiescent_until(override)
@@ -81,7 +83,7 @@ class RobotComponent:
         elif result is None and ex.play(sub, override):
             sub = 0  # the whole macro step only played the current move: no phase ended in it
         for k in range(sub):
-            status = ex.step(clock(n * sub + k + 1, cell.timestep), override)
+            status = ex.step(clock(n * sub + k + 1, self.dt), override)
             cell.step(1)
             if was_busy and not status.busy and result is None:
                 result = status.outcome

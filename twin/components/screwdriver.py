@@ -38,6 +38,9 @@ class ScrewdriverLink:
         self.emulator = None
         self.emu_bus = None
         try:
+            from drivers.screwdriver.emulator import TICK_S
+
+            self.tick_s = TICK_S  # the device's mechanics tick: frames fall due on it
             if not cfg.external_emulator:
                 from drivers.screwdriver.emulator import ScrewdriverEmulator
 
@@ -85,9 +88,7 @@ class ScrewdriverLink:
         """Whether the link must be exchanged at ``t`` (module docstring)."""
         if self.lockstep or self.emulator is None:
             return True
-        from drivers.screwdriver.emulator import TICK_S
-
-        return self.driver.exchange_due(self.tx_seen) or self.emulator.next_due_tick() <= int(t / TICK_S + 1e-6)
+        return self.driver.exchange_due(self.tx_seen) or self.emulator.next_due_tick() <= int(t / self.tick_s + 1e-6)
 
     def exchange(self, t: float, decode: bool) -> tuple[int, list[ev.CanFrame]]:
         """Device and driver at ``t``: (frames exchanged, the frames as log records when ``decode``)."""
@@ -105,8 +106,7 @@ class ScrewdriverLink:
     def exchange_between(self, n: int, n_end: int, h: float, decode: bool) -> tuple[int, list[ev.CanFrame]]:
         """The exchanges at the ends of steps ``n .. n_end - 1`` where the device has a frame due (its idle
         status and heartbeat), as lock-step would at every step end."""
-        from drivers.screwdriver.emulator import TICK_S
-
+        TICK_S = self.tick_s  # noqa: N806 - the device's constant
         em = self.emulator
         count = 0
         frames: list[ev.CanFrame] = []
