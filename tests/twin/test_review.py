@@ -345,3 +345,19 @@ def test_report_renders_in_headless_chromium(runs, tmp_path) -> None:
     assert px.var() > 200, px.var()  # text, tables and figures, not a blank page
     # Something dark (text) and the white page both present.
     assert (px < 80).mean() > 0.005 and (px > 240).mean() > 0.3
+
+
+def test_sample_estimates_weigh_each_sample_by_how_long_it_holds(runs) -> None:
+    """/kpi samples are written only while something changes: the safety index re-estimated from them (what
+    a log without its final record shows) holds each sample until the next, and lands on the exact value."""
+    import numpy as np
+
+    from twin.review.kpis import estimates
+    from twin.review.log import read_run
+
+    log = read_run(runs["done"], with_geometry=False)
+    exact = summary(runs["done"])["safety_index"]
+    k = log.kpi
+    plain = float(np.mean(k["safety_range_m"] / np.maximum(k["separation_m"], 1e-3)))
+    assert estimates(log)["safety_index"] == pytest.approx(exact, rel=0.02)
+    assert abs(plain - exact) > abs(estimates(log)["safety_index"] - exact)

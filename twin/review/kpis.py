@@ -178,13 +178,28 @@ def time_in_stop(log: RunLog, n_steps: int) -> float:
     return _r6(steps * h)
 
 
+def hold_weights(log: RunLog) -> np.ndarray:
+    """How long each /kpi sample holds: until the next one, the last until the run ended. The twin writes a
+    sample at 20 Hz only while something changes (one at the start of a quiet stretch), so a plain mean
+    over the samples would under-weigh the quiet stretches."""
+    t = np.asarray(log.kpi["t_s"], dtype=float)
+    if not len(t):
+        return t
+    fin = log.last("run_finished")
+    end = max(float(fin["t_s"]) if fin is not None else float(t[-1]) + 0.05, float(t[-1]))
+    w = np.diff(np.append(t, end))
+    return w if w.sum() > 0 else np.ones_like(t)
+
+
 def estimates(log: RunLog) -> dict[str, float | None]:
-    """20 Hz re-estimates of the step-integrated KPIs (``None`` without samples)."""
+    """Re-estimates of the step-integrated KPIs from the 20 Hz /kpi samples, each held until the next
+    (``None`` without samples)."""
     sep = log.kpi["separation_m"]
     sr = log.kpi["safety_range_m"]
     out: dict[str, float | None] = {"safety_index": None, "min_separation_m": None, "hand_path_length_m": None}
     if len(sep):
-        out["safety_index"] = _r6(np.mean(sr / np.maximum(sep, 1e-3)))  # 001 Eq. (12), sampled
+        w = hold_weights(log)
+        out["safety_index"] = _r6(float(np.sum(w * sr / np.maximum(sep, 1e-3)) / np.sum(w)))  # 001 Eq. (12)
         out["min_separation_m"] = _r6(np.min(sep))
     hand = np.array([s.frames["hand"] for s in log.tf if "hand" in s.frames])
     if len(hand) > 1:

@@ -109,19 +109,30 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
 
 def distances(log: RunLog, stops: Sequence[tuple[float, float]], path: Path) -> Path:
     """Separation vs the protective distance S_p, the stop distance and the human's safety range."""
-    k = log.kpi
+    k = dict(log.kpi)
     t = k["t_s"]
+    if len(t):
+        # Samples are written while something changes and hold until the next one (the last, until the
+        # run ended): drawn as steps, out to the end.
+        fin = log.last("run_finished")
+        end = float(fin["t_s"]) if fin is not None else float(t[-1])
+        if end > float(t[-1]):
+            k = {name: np.append(v, v[-1]) for name, v in k.items()}
+            k["t_s"][-1] = end
+            t = k["t_s"]
     fig, (ax, ax2) = plt.subplots(2, 1, figsize=(11, 4.6), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
     for s0, s1 in stops:
         for a in (ax, ax2):
             a.axvspan(s0, s1, color=STOP_COLOUR, alpha=0.35, lw=0)
     if len(t):
-        ax.plot(t, k["separation_m"], color="black", lw=1.2, label="separation (hand to tool)")
-        ax.plot(t, k["protective_distance_m"], color="#c62828", lw=1.0, label="protective distance $S_p$ (ISO/TS 15066)")
-        ax.plot(t, k["stop_distance_m"], color="#c62828", lw=0.8, ls=":", label="stop distance")
+        held = {"drawstyle": "steps-post"}
+        ax.plot(t, k["separation_m"], color="black", lw=1.2, label="separation (hand to tool)", **held)
+        ax.plot(t, k["protective_distance_m"], color="#c62828", lw=1.0, label="protective distance $S_p$ (ISO/TS 15066)",
+                **held)
+        ax.plot(t, k["stop_distance_m"], color="#c62828", lw=0.8, ls=":", label="stop distance", **held)
         ax.plot(t, k["safety_range_m"], color=WORKER_COLOURS["human"], lw=1.0, ls="--",
-                label="human safety range SR (001 Eq. 1)")
-        ax2.plot(t, k["speed_override"], color=WORKER_COLOURS["robot"], lw=1.0)
+                label="human safety range SR (001 Eq. 1)", **held)
+        ax2.plot(t, k["speed_override"], color=WORKER_COLOURS["robot"], lw=1.0, **held)
         top = float(np.nanpercentile(k["separation_m"], 98)) if np.isfinite(k["separation_m"]).any() else 1.0
         ax.set_ylim(0, max(top * 1.1, float(np.nanmax(k["stop_distance_m"])) * 1.2, 0.1))
     ax.set_ylabel("distance [m]")
