@@ -143,7 +143,11 @@ class Twin:
                                  planner_id=config.planner, h=self.h, emit=self._emit)
         self.recording = RecordingComponent(None, config, self.human, self.robot, self.safety, self.state,
                                             extra_sinks=self._extra_sinks)
-        self.diagram = self._wire()
+        try:
+            self.diagram = self._wire()
+        except BaseException:
+            self._release()  # a misfit component leaves no open bus or FMU behind either
+            raise
         # Asked in this order for the first step each needs; the cheapest answers first.
         self._stepped = [self.diagram.systems[k] for k in ("screwdriver", "human", "robot", "liveness")]
 
