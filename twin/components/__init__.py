@@ -2,10 +2,11 @@
 
 ``human`` (the FMU), ``robot`` (MuJoCo cell, executor and motion), ``screwdriver`` (the CAN link),
 ``safety`` (the SSM monitor and the safety range in force), ``round`` (planner and predictor),
-``recording`` (the sinks' payloads and rates) and ``liveness`` (watchdog, step-aside, deadlock). Each
-answers ``quiet_until(...)``: the simulated time before which stepping it would change nothing, or
-``None`` when its next macro step matters. The master (:class:`twin.orchestrator.Twin`) moves values
-between them along the wires of :mod:`twin.diagram` and skips to the earliest of their times.
+``recording`` (the sinks' payloads and rates) and ``liveness`` (watchdog, step-aside, deadlock). A
+component that can rest answers ``quiet_until()``, the simulated time before which stepping it would
+change nothing (``None`` when its next macro step matters), and ``next_step(n)``, that time as the first
+macro step it needs. The master (:class:`twin.orchestrator.Twin`) moves values between them along the
+wires of :mod:`twin.diagram` and skips to the earliest of their steps.
 """
 
 from twin.components.clock import clock, first_step_reaching

@@ -45,7 +45,8 @@ class HumanComponent:
 
     def next_step(self, n: int) -> int:
         """The first macro step from ``n`` on that this component needs (``n``: this one)."""
-        return n if not self.quiet() else first_step_reaching(self.out.next_event_s, n, self.h)
+        until = self.quiet_until()
+        return n if until is None else first_step_reaching(until, n, self.h)
 
     # -- stepping -----------------------------------------------------------------------------
     def sync(self, t: float, tool) -> None:

@@ -33,10 +33,6 @@ class RobotComponent:
         self.substeps = int(round(h / self.dt))
 
     @property
-    def busy(self) -> bool:
-        return self.executor.status.busy
-
-    @property
     def phase(self) -> str:
         return self.executor.phase
 

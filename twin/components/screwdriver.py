@@ -64,13 +64,9 @@ class ScrewdriverLink:
                 f"{cfg.bus_channel} within {cfg.emulator_timeout_s:g} s (--emulator-timeout); start it "
                 f"with `python -m drivers.screwdriver.emulator --bus {cfg.bus} --channel {cfg.bus_channel}`")
 
-    @property
-    def busy(self) -> bool:
-        """A job runs: its command repeats and supervision are on the 10 ms grid."""
-        return self.driver.busy
-
     def quiet(self) -> bool:
-        """Between jobs, with the device in this process: its frames are exchanged when due, in a skip too."""
+        """Between jobs (a running job's command repeats and supervision are on the 10 ms grid), with the
+        device in this process: its frames are exchanged when due, in a skipped stretch too."""
         return self.emulator is not None and not self.driver.busy
 
     def next_step(self, n: int) -> int:
