@@ -184,3 +184,30 @@ def test_play_gives_the_references_of_as_many_updates(kin, path):
         n += k
     assert played > 10
     assert batch.finished and np.array_equal(batch.last.q, one.last.q)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 7, 16])
+def test_the_line_spline_is_scipys_not_a_knot_cubic(n):
+    """twin.cell.spline rebuilds scipy's CubicSpline (default not-a-knot) so the cell needs no scipy.interpolate."""
+    from scipy.interpolate import CubicSpline
+
+    from twin.cell.spline import not_a_knot
+
+    rng = np.random.default_rng(n)
+    x = np.linspace(0.0, 1.0, n)
+    y = np.cumsum(rng.normal(0.0, 0.05, size=(n, 6)), axis=0)
+    ours, ref = not_a_knot(x, y), CubicSpline(x, y, axis=0)
+    np.testing.assert_allclose(ours.c, ref.c, rtol=1e-9, atol=1e-12)
+    t = np.linspace(0.0, 1.0, 97)
+    for k in range(4):
+        np.testing.assert_allclose(ours(t, k), ref(t, k), rtol=1e-9, atol=1e-10)
+
+
+def test_a_twin_process_does_not_import_scipy_interpolate():
+    import subprocess
+    import sys
+
+    code = ("import sys; from twin.cell.motion import JointMotion; from twin.orchestrator import Twin; "
+            "print('scipy.interpolate' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr

@@ -50,16 +50,15 @@ moves the tip faster than the cap (a test samples it densely).
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, Synchronization, Trajectory
-from scipy.interpolate import CubicSpline
 
 from twin.cell.kinematics import Kinematics
+from twin.cell.spline import CubicPiecewise, not_a_knot
 
 CONTROL_CYCLE = 0.002
 
@@ -155,7 +154,7 @@ class JointMotion:
         self._traj = Trajectory(6)
         self._otg1 = Ruckig(1)
         self._traj1 = Trajectory(1)
-        self._spline: _Piecewise | None = None
+        self._spline: CubicPiecewise | None = None
         self._duration = 0.0
         self._q_goal = np.asarray(q0, dtype=float).copy()
         self._q_start = self._q_goal.copy()
@@ -281,7 +280,7 @@ class JointMotion:
         if np.max(np.abs(qs[0] - self._q_goal)) > 1e-6:
             return PlanResult("error", message="path does not start where the arm rests")
         sigma = np.linspace(0.0, 1.0, len(qs))
-        spline = CubicSpline(sigma, qs, axis=0)
+        spline = not_a_knot(sigma, qs)  # scipy's CubicSpline(sigma, qs, axis=0), twin.cell.spline
         dense = np.linspace(0.0, 1.0, max(8 * len(qs), 64))
         d1, d2, d3 = (np.abs(spline(dense, k)).max(axis=0) + 1e-12 for k in (1, 2, 3))
         if length is None:
@@ -303,7 +302,7 @@ class JointMotion:
         result = self._otg1.calculate(inp, self._traj1)
         if result not in (Result.Working, Result.Finished):
             return PlanResult("error", message=f"ruckig: {result.name}")
-        self._spline = _Piecewise(spline)
+        self._spline = spline
         return self._started(qs[0], qs[-1], float(self._traj1.duration))
 
     def _profile(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -395,24 +394,9 @@ class JointMotion:
         return self._last
 
 
-class _Piecewise:
-    """A cubic spline's breakpoints and coefficients as plain arrays: scipy's ``x`` and ``c`` are
-    properties that convert on every access, which a 2 ms control cycle cannot afford."""
-
-    __slots__ = ("bp", "c", "last")
-
-    def __init__(self, spline: CubicSpline):
-        self.bp = [float(v) for v in spline.x]
-        self.c = np.array(spline.c)  # (4, pieces, 6)
-        self.last = len(self.bp) - 2
-
-    def piece(self, x: float) -> int:
-        return min(max(bisect.bisect_right(self.bp, x) - 1, 0), self.last)
-
-
-def _cubic_at(spline: _Piecewise, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cubic_at(spline: CubicPiecewise, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Value, first and second derivative of a cubic ``spline`` at ``x`` inside its breakpoints: the
-    piecewise polynomial evaluated directly (scipy's call costs ~10 us each, three per control cycle)."""
+    piecewise polynomial evaluated directly (a vectorised call costs ~10 us each, three per control cycle)."""
     i = spline.piece(x)
     dx = float(x) - spline.bp[i]
     d2 = dx * dx
@@ -421,7 +405,7 @@ def _cubic_at(spline: _Piecewise, x: float) -> tuple[np.ndarray, np.ndarray, np.
     return out[0], out[1], out[2]
 
 
-def _cubic_many(spline: _Piecewise, x: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _cubic_many(spline: CubicPiecewise, x: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_cubic_at` at every point of the increasing ``x``: (len(x), 6) each. A batch of control
     cycles nearly always lies on one polynomial piece: then one product of the bases with its
     coefficients; across a breakpoint, point by point."""
