@@ -20,9 +20,10 @@ ROOT = Path(__file__).resolve().parents[2]
 TWIN = str(Path(sys.executable).with_name("twin"))
 FAST = ["-s", "toybox", "--no-rerun", "-q", "--max-sim-time", "3"]
 UNFINISHED = 3  # FAST stops at its time limit: exit 3, a complete run folder all the same
-# Runs that must still be going when another process acts on them (the event-driven twin runs FAST in well under
-# a second); they stop at 40 s of toybox's 59 s, exit 3 too.
-SLOW = [*FAST[:-1], "40"]
+# Runs that must still be going when another process acts on them: the event-driven twin runs toybox at a few
+# hundred times real time, faster than a second process starts, so these are paced (10 simulated seconds per wall
+# second, on a live server at free ports) and stop at 40 s of toybox's 59 s: 4 s of wall time, exit 3 too.
+SLOW = [*FAST[:-1], "40", "--live", "--port", "0", "--rerun-port", "0", "--speed", "10"]
 
 
 def _twin(*args: str, timeout: float = 180, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
@@ -128,7 +129,10 @@ def test_sigint_early(after_s: float, good_run, tmp_path) -> None:
     either no new folder (the earlier run as it was) or a readable one with a summary marked interrupted."""
     out = _copy(good_run, tmp_path)
     before = _digest(out)
-    proc = subprocess.Popen([TWIN, "run", "-s", "toybox", "-q", "--overwrite", "--out", str(out)], cwd=ROOT,
+    # Paced (a live server at free ports, 10 simulated seconds per wall second): still running at 1.0 s however fast
+    # the loop is, so the signal always lands before the run could end by itself.
+    proc = subprocess.Popen([TWIN, "run", "-s", "toybox", "-q", "--overwrite", "--out", str(out), "--live", "--port",
+                             "0", "--rerun-port", "0", "--speed", "10"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(after_s)
     proc.send_signal(signal.SIGINT)

@@ -127,9 +127,11 @@ def test_same_seed_same_run(toybox_run, tmp_path) -> None:
 
 def test_interrupted_run_leaves_readable_logs(tmp_path) -> None:
     out = tmp_path / "run"
-    # The lock-step master on the largest shipped product: still running when the signal comes.
+    # The lock-step master on the largest shipped product, paced at 20 simulated seconds per wall second (a live
+    # server on free ports): still running when the signal comes, however fast this machine steps it.
     proc = subprocess.Popen([sys.executable, "-m", "twin.cli", "run", "--scenario", "cover16", "--planner",
-                             "greedy-v1", "--lockstep", "--out", str(out), "--quiet"], cwd=ROOT, stdout=subprocess.PIPE,
+                             "greedy-v1", "--lockstep", "--out", str(out), "--quiet", "--live", "--port", "0",
+                             "--rerun-port", "0", "--speed", "20"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     deadline = time.time() + 120
     # The run writes into a temporary sibling (.run.tmp-PID) and moves it into place when it ends.
