@@ -151,20 +151,12 @@ class Twin:
         # Asked in this order for the first step each needs; the cheapest answers first.
         self._stepped = [self.diagram.systems[k] for k in ("screwdriver", "human", "robot", "liveness")]
 
-    # -- the components, for callers that reach into a run (the live supervisor, tests) -------------
+    # -- what callers reach into a run for (the live supervisor, tests) ------------------------------
     cell = property(lambda self: self.robot.cell)
-    kin = property(lambda self: self.robot.kin)
-    executor = property(lambda self: self.robot.executor)
-    follower = property(lambda self: self.robot.motion)
-    driver = property(lambda self: self.link.driver)
-    emulator = property(lambda self: self.link.emulator)
     monitor = property(lambda self: self.safety.monitor)
     watchdog = property(lambda self: self.liveness.watchdog)
     hand = property(lambda self: self.human.hand)
     done = property(lambda self: self.state.done)
-    remaining = property(lambda self: self.state.remaining)
-    active = property(lambda self: self.state.active)
-    override = property(lambda self: self.safety.override)
 
     @property
     def sr_cell(self):

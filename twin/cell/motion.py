@@ -312,7 +312,7 @@ class JointMotion:
             return np.asarray(pos), np.asarray(vel), np.asarray(acc)
         (sig,), (sig_d,), (sig_dd,) = self._traj1.at_time(s)
         sig = min(max(sig, 0.0), 1.0)
-        q0, q1, q2 = _cubic_at(self._spline, sig)
+        q0, q1, q2 = self._spline.derivatives_at(sig)
         return q0, q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
 
     # --- online ---------------------------------------------------------------------
@@ -362,7 +362,7 @@ class JointMotion:
             prof = [at(x) for x in s]
             sig_d = np.array([p[1] for p in prof])  # (k, 1)
             sig_dd = np.array([p[2] for p in prof])
-            q0, q1, q2 = _cubic_many(self._spline, [min(max(p[0][0], 0.0), 1.0) for p in prof])
+            q0, q1, q2 = self._spline.derivatives_many([min(max(p[0][0], 0.0), 1.0) for p in prof])
             pos, vel, acc = q0, q1 * sig_d, q2 * sig_d * sig_d + q1 * sig_dd
         if full_speed:  # r = 1, r' = 0: the profile's own derivatives (the products below, exactly)
             qd, qdd = vel, acc
@@ -392,30 +392,3 @@ class JointMotion:
         self._s = s
         self._last = MotionSample(q, qd, qdd, s, r, finished)
         return self._last
-
-
-def _cubic_at(spline: CubicPiecewise, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Value, first and second derivative of a cubic ``spline`` at ``x`` inside its breakpoints: the
-    piecewise polynomial evaluated directly (a vectorised call costs ~10 us each, three per control cycle)."""
-    i = spline.piece(x)
-    dx = float(x) - spline.bp[i]
-    d2 = dx * dx
-    basis = np.array([[d2 * dx, d2, dx, 1.0], [3.0 * d2, 2.0 * dx, 1.0, 0.0], [6.0 * dx, 2.0, 0.0, 0.0]])
-    out = basis @ spline.c[:, i]
-    return out[0], out[1], out[2]
-
-
-def _cubic_many(spline: CubicPiecewise, x: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_cubic_at` at every point of the increasing ``x``: (len(x), 6) each. A batch of control
-    cycles nearly always lies on one polynomial piece: then one product of the bases with its
-    coefficients; across a breakpoint, point by point."""
-    lo, hi = spline.piece(x[0]), spline.piece(x[-1])
-    if lo != hi:
-        rows = [_cubic_at(spline, v) for v in x]
-        return tuple(np.array([r[j] for r in rows]) for j in range(3))  # type: ignore[return-value]
-    b = spline.bp[lo]
-    dxs = [v - b for v in x]
-    basis = np.array([[[d * d * d, d * d, d, 1.0] for d in dxs], [[3.0 * d * d, 2.0 * d, 1.0, 0.0] for d in dxs],
-                      [[6.0 * d, 2.0, 0.0, 0.0] for d in dxs]])
-    out = basis @ spline.c[:, lo]
-    return out[0], out[1], out[2]

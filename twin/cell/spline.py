@@ -30,6 +30,30 @@ class CubicPiecewise:
     def piece(self, t: float) -> int:
         return min(max(bisect.bisect_right(self.bp, t) - 1, 0), self.last)
 
+    def derivatives_at(self, x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Value, first and second derivative at ``x``: one small product, for a 2 ms control cycle."""
+        i = self.piece(x)
+        dx = float(x) - self.bp[i]
+        d2 = dx * dx
+        basis = np.array([[d2 * dx, d2, dx, 1.0], [3.0 * d2, 2.0 * dx, 1.0, 0.0], [6.0 * dx, 2.0, 0.0, 0.0]])
+        out = basis @ self.c[:, i]
+        return out[0], out[1], out[2]
+
+    def derivatives_many(self, x: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`derivatives_at` at every point of the increasing ``x``: (len(x), dims) each. A batch of
+        control cycles nearly always lies on one piece: then one product of the bases with its
+        coefficients; across a breakpoint, point by point."""
+        lo, hi = self.piece(x[0]), self.piece(x[-1])
+        if lo != hi:
+            rows = [self.derivatives_at(v) for v in x]
+            return tuple(np.array([r[j] for r in rows]) for j in range(3))  # type: ignore[return-value]
+        b = self.bp[lo]
+        dxs = [v - b for v in x]
+        basis = np.array([[[d * d * d, d * d, d, 1.0] for d in dxs], [[3.0 * d * d, 2.0 * d, 1.0, 0.0] for d in dxs],
+                          [[6.0 * d, 2.0, 0.0, 0.0] for d in dxs]])
+        out = basis @ self.c[:, lo]
+        return out[0], out[1], out[2]
+
     def __call__(self, t: np.ndarray, nu: int = 0) -> np.ndarray:
         """The ``nu``-th derivative (0-3) at the points ``t`` (inside the breakpoints), shape (len(t), dims)."""
         t = np.asarray(t, dtype=float)

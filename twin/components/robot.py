@@ -69,7 +69,7 @@ class RobotComponent:
         sub = self.substeps
         was_busy = ex.status.busy
         if not self.lockstep and result is None:
-            until = ex.quiescent_until(override)
+            until = self.quiet_until(override)
             if until is not None and n < first_step_reaching(until, n, self.h):
                 return None
         if not was_busy:

@@ -102,14 +102,13 @@ class ScrewdriverLink:
     def exchange_between(self, n: int, n_end: int, h: float, decode: bool) -> tuple[int, list[ev.CanFrame]]:
         """The exchanges at the ends of steps ``n .. n_end - 1`` where the device has a frame due (its idle
         status and heartbeat), as lock-step would at every step end."""
-        TICK_S = self.tick_s  # noqa: N806 - the device's constant
-        em = self.emulator
+        em, tick = self.emulator, self.tick_s
         count = 0
         frames: list[ev.CanFrame] = []
         for _ in range(10000):
             d = em.next_due_tick()
-            m = max(n + 1, int(math.ceil(d * TICK_S / h - 1e-6)))
-            while int(clock(m, h) / TICK_S + 1e-6) < d:
+            m = max(n + 1, int(math.ceil(d * tick / h - 1e-6)))
+            while int(clock(m, h) / tick + 1e-6) < d:
                 m += 1
             if m > n_end:
                 break

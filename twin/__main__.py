@@ -1,4 +1,4 @@
-"""The ``twin`` console script: interrupt-safe from the first instant.
+"""The ``twin`` console script (and ``python -m twin``): interrupt-safe from the first instant.
 
 Importing the command line (typer, rich, numpy...) takes a moment; Ctrl-C or SIGTERM then must still
 end with one line and status 130, not a traceback. Nothing has been written at that point.
