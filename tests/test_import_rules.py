@@ -63,7 +63,7 @@ def _modules(path: Path) -> list[tuple[int, str]]:
 
 
 # The command line's own modules; everything else in twin/ is library code.
-CLI_MODULES = {"twin/cli.py", "twin/__main__.py"}
+CLI_MODULES = {"twin/cli.py"}
 
 
 def test_library_modules_never_import_the_cli() -> None:

@@ -1,163 +1,57 @@
-"""The ``twin`` command line.
+"""The ``twin`` command line, and its console script.
 
 Every command validates its input before doing work; bad input prints one
 line per problem on stderr and exits with status 2, never a traceback.
-Commands that belong to heavier rooms (the co-simulation, training, review)
-import them lazily so ``twin --help`` stays fast.
+The commands live in ``twin.commands`` (one module per group, each with
+``register(app)``); this module imports nothing heavy at import time, so the
+console script (:func:`console_main`) is interrupt-safe from the first
+instant: Ctrl-C or SIGTERM while the command line loads (typer, rich,
+numpy...) still ends with one line and status 130. Commands that belong to
+heavier rooms (the co-simulation, training, review) import them lazily so
+``twin --help`` stays fast.
 """
 
 from __future__ import annotations
 
-import json
+import signal
 import sys
-from pathlib import Path
+from typing import Any
 
-import typer
-from rich.console import Console
-from rich.table import Table
+from twin.errors import UserError
 
-from twin.errors import UsageError, UserError, fail  # noqa: F401 - fail, UsageError: names commands used
-from twin.show import print_evaluation
-
-app = typer.Typer(
-    add_completion=False,
-    no_args_is_help=True,
-    help="hrc-twin: digital twin of a human-robot collaborative disassembly cell.",
-    pretty_exceptions_enable=False,
-)
-console = Console()
-err = Console(stderr=True)
+_APP: Any = None
 
 
-@app.command("scenarios")
-def scenarios_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table.")) -> None:
-    """List the shipped scenarios with task counts."""
-    from twin.scenario import load, shipped_names
-
-    rows = []
-    for name in shipped_names():
-        sc = load(name)
-        p = sc.product
-        rows.append({
-            "name": name,
-            "tasks": len(p.tasks),
-            "screws": sum(t.kind == "screw" for t in p.tasks),
-            "parts": sum(t.kind == "part" for t in p.tasks),
-            "hazardous": sum(t.hazardous for t in p.tasks),
-            "rusted": sum(t.rusted for t in p.tasks),
-            "mode": p.cell.mode,
-            "description": p.description,
-        })
-    if as_json:
-        print(json.dumps(rows, indent=2))
-        return
-    table = Table(title="shipped scenarios")
-    for col in ("name", "tasks", "screws", "parts", "hazardous", "rusted", "mode", "description"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row(*(str(r[c]) for c in ("name", "tasks", "screws", "parts", "hazardous", "rusted", "mode",
-                                            "description")))
-    console.print(table)
-
-
-@app.command("validate")
-def validate_cmd(files: list[Path] = typer.Argument(..., help="Scenario TOML files.")) -> None:
-    """Check scenario files; one line per problem, exit 2 on any."""
-    from twin.scenario import load_many
-
-    scs = load_many([str(f) for f in files])
-    for sc in scs:
-        console.print(f"{sc.path}: ok ({len(sc.product.tasks)} tasks)")
-
-
-def _load_scenario(name: str):
-    from twin.scenario import load
-
-    return load(name)
-
-
-@app.command("plan")
-def plan_cmd(
-    scenario: str = typer.Option(..., "--scenario", "-s", help="Shipped scenario name or TOML file."),
-    planner: str = typer.Option("greedy-v1", "--planner", "-p", help="Planner id (see `twin planners`)."),
-    seed: int = typer.Option(0, "--seed", help="Random seed."),
-    predictor: str | None = typer.Option(None, "--predictor", help="Human predictor id: none, rule-v1, cnn-v1."),
-    horizon: int | None = typer.Option(None, "--horizon", help="Receding horizon N (rhc-v1)."),
-    failures: bool = typer.Option(False, "--failures/--no-failures",
-                                  help="Draw robot failures from the scenario's chance_of_failure."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
-    pick: str | None = typer.Option(None, "--pick",
-                                    help="Front-producing planners: plan K of the front, a plan by content "
-                                         "(e.g. 1R-2H-4R-10H-12H-13H), or a rule: expert (default), balanced."),
-    prefer: str | None = typer.Option(None, "--prefer",
-                                         help="Front-producing planners: pick by weights, e.g. profit=1,cost=1,time=1."),
-    out: Path | None = typer.Option(None, "--out", help="Front-producing planners: write front PNG/JSON and plan.json here."),
-) -> None:
-    """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
-    from planner.evaluator import run_planner
-    from planner.registry import load_class
-    from twin import options
-
-    options.seed(seed)
-    if predictor is not None:
-        options.predictor(predictor)
-    if horizon is not None:
-        options.horizon(horizon)
-    options.planner_id(planner)
-    sc = _load_scenario(scenario)
-    config: dict = {}
-    if predictor is not None:
-        config["predictor"] = predictor
-    if horizon is not None:
-        config["horizon"] = horizon
-    if getattr(load_class(planner), "produces_front", False):
-        from twin.front import plan_front
-
-        plan_front(sc, planner, seed=seed, config=config, pick=pick, prefer=prefer, out=out, as_json=as_json,
-                   failures=failures)
-        return
-    if pick is not None or prefer is not None or out is not None:
-        fail(f"--pick/--prefer/--out: planner {planner!r} does not produce a Pareto front")
-    res = run_planner(sc.product, planner, seed=seed, config=config, failures=failures)
-    if as_json:
-        out = res.to_json()
-        out["scenario"] = sc.name
-        print(json.dumps(out, indent=2))
-        return
-    print_evaluation(sc.product, res, f"{sc.name} / {planner} / seed {seed}")
-
-
-@app.command("planners")
-def planners_cmd(as_json: bool = typer.Option(False, "--json", help="Ids with their configuration keys (-P).")) \
-        -> None:
-    """List registered planner ids (with --json: each one's -P keys, type, range, default)."""
-    from planner.config_keys import keys_json, keys_of
-    from planner.registry import available_planners, load_class
-
-    if not as_json:
-        for pid in available_planners():
-            print(pid)
-        return
-    rows = []
-    for pid in available_planners():
-        cls = load_class(pid)
-        rows.append({"id": pid, "keys": keys_json(keys_of(cls)), "doc": (cls.__doc__ or "").strip().split("\n")[0]})
-    print(json.dumps(rows, indent=2))
-
-
-def _register_command_modules() -> None:
+def _make_app():
     import importlib
     import pkgutil
 
+    import typer
+
     import twin.commands
 
-    for info in sorted(pkgutil.iter_modules(twin.commands.__path__), key=lambda m: m.name):
-        module = importlib.import_module(f"twin.commands.{info.name}")
+    app = typer.Typer(
+        add_completion=False,
+        no_args_is_help=True,
+        help="hrc-twin: digital twin of a human-robot collaborative disassembly cell.",
+        pretty_exceptions_enable=False,
+    )
+    modules = [importlib.import_module(f"twin.commands.{m.name}") for m in pkgutil.iter_modules(twin.commands.__path__)]
+    # The light commands (scenarios, validate, plan, planners) first, then the groups by name.
+    for module in sorted(modules, key=lambda m: (getattr(m, "ORDER", 1), m.__name__)):
         if hasattr(module, "register"):
             module.register(app)
+    return app
 
 
-_register_command_modules()
+def __getattr__(name: str) -> Any:
+    """``twin.cli.app``: the Typer app, built with its commands at first use."""
+    global _APP
+    if name == "app":
+        if _APP is None:
+            _APP = _make_app()
+        return _APP
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def report(exc: UserError) -> None:
@@ -181,10 +75,22 @@ def main(argv: list[str] | None = None) -> int:
 
     Any other exception is a bug and keeps its traceback.
     """
-    # typer vendors its own click (typer._click) and raises its exceptions; plain click is not a dependency of
-    # the package (an install without the ray extra has none).
-    from typer._click.exceptions import ClickException
+    try:
+        import typer
 
+        # typer vendors its own click (typer._click) and raises its exceptions; plain click is not a dependency
+        # of the package (an install without the ray extra has none).
+        from typer._click.exceptions import ClickException
+
+        app = __getattr__("app")
+    except KeyboardInterrupt:  # while the command line loads: nothing has been written yet
+        print("twin: interrupted", file=sys.stderr)
+        return 130
+    except ImportError as exc:
+        if not _caused_by_interrupt(exc):
+            raise
+        print("twin: interrupted", file=sys.stderr)
+        return 130
     try:
         rc = app(args=argv, standalone_mode=False)
     except UserError as exc:
@@ -218,8 +124,25 @@ def main(argv: list[str] | None = None) -> int:
     return rc
 
 
-if __name__ == "__main__":
-    # Run through the imported module so the commands' exceptions are the ones main() catches.
-    from twin.cli import main as _main
+def _interrupt(signum, frame) -> None:  # noqa: ARG001
+    raise KeyboardInterrupt
 
-    sys.exit(_main())
+
+def console_main() -> int:
+    """The ``twin`` console script: SIGTERM is an interrupt from the first instant, and the command line
+    loads inside :func:`main`, so a signal while it loads ends with one line and 130 (nothing is written yet)."""
+    try:
+        signal.signal(signal.SIGTERM, _interrupt)
+    except KeyboardInterrupt:
+        print("twin: interrupted", file=sys.stderr)
+        return 130
+    code = main()
+    # The command is over (its run folder in place): a late Ctrl-C or SIGTERM while the interpreter shuts down
+    # (buses, threads) must not turn a finished command into a traceback or another exit status.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(console_main())
