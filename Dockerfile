@@ -44,7 +44,7 @@ COPY --from=requirements /src/requirements.txt /src/
 RUN --mount=type=secret,id=pip_cert \
     if [ -f /run/secrets/pip_cert ]; then export PIP_CERT=/run/secrets/pip_cert; fi \
     && python3 -m venv /opt/hrc-twin \
-    && /opt/hrc-twin/bin/pip install -q -c /src/constraints.txt "setuptools>=68" wheel -r /src/requirements.txt \
+    && /opt/hrc-twin/bin/pip install -q -c /src/constraints.txt "setuptools>=77" wheel -r /src/requirements.txt \
     && if /opt/hrc-twin/bin/pip list 2>/dev/null | grep -i '^nvidia-'; then \
         echo "CUDA libraries got in: give pip the CPU wheel of torch 2.13.0 (PIP_FIND_LINKS or PIP_INDEX_URL)" >&2; \
         exit 1; fi
@@ -69,6 +69,8 @@ RUN if ! ldconfig -p | grep -q 'libgomp.so.1 '; then \
 RUN useradd --create-home --uid 1000 --shell /usr/sbin/nologin twin \
     && mkdir -p /app/logs && chown -R twin:twin /app
 COPY --from=builder /opt/hrc-twin /opt/hrc-twin
+# The licence and the notice of the third-party material (the wheel's .dist-info/licenses/ has them as well).
+COPY LICENSE NOTICE /usr/share/doc/hrc-twin/
 # The example sweeps (and their scenario files), for `twin experiment sweeps/...` in the container.
 COPY --chown=twin:twin sweeps /app/sweeps
 WORKDIR /app
@@ -76,7 +78,8 @@ USER twin
 # Everything a run imports is there after the slimming, each in a fresh interpreter (a library one package
 # bundles must not hide one another lacks), and the wheel's FMU is found.
 RUN for m in pinocchio mujoco numpy scipy.optimize pandas matplotlib cv2 pyarrow.parquet rerun fmpy can ruckig \
-        pymoo torch; do python -c "import $m" || exit 1; done && twin fmu path
+        pymoo torch; do python -c "import $m" || exit 1; done && twin fmu path \
+    && test -s /usr/share/doc/hrc-twin/LICENSE && test -s /usr/share/doc/hrc-twin/NOTICE
 VOLUME ["/app/logs"]
 ENTRYPOINT ["twin"]
 CMD ["run", "--scenario", "hdd", "--planner", "greedy-v1", "--quiet"]

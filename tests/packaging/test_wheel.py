@@ -1,6 +1,7 @@
 """The installable wheel: built from the sources alone, installed (not editable) into a fresh venv, and run from a
 folder outside any checkout. Its scenarios, DBC, predictor weights, layouts and the human-motion FMU are package
-data; the FMU was compiled by the wheel's build hook (setup.py), and the run compiles nothing.
+data and LICENSE and NOTICE its licence files; the FMU was compiled by the wheel's build hook (setup.py), and the
+run compiles nothing.
 
 The fresh venv takes the wheel's dependencies from this venv (each one linked in, this project's own editable
 install left out), so the test needs no download; the container build (Dockerfile) installs the same wheel with
@@ -49,6 +50,9 @@ def test_wheel_carries_the_package_data(wheel: Path) -> None:
                  "fmus/human_motion/modelDescription.xml"):
         assert data in names, data
     assert not any(n.startswith("tests/") for n in names)
+    # The licence and the third-party notice (pyproject's license-files).
+    for name in ("LICENSE", "NOTICE"):
+        assert any(n.endswith(f".dist-info/licenses/{name}") for n in names), name
     # A compiled library inside: a platform wheel, not py3-none-any.
     assert "none-any" not in wheel.name
     with zipfile.ZipFile(wheel) as zf, zipfile.ZipFile(zf.open("fmus/build/human_motion.fmu")) as fmu:
