@@ -1,19 +1,17 @@
 """Planner registry by versioned id, fed by the entry-point group ``hrc_twin.planners``.
 
-Like python-can's interfaces, a planner is a ``"module:Class"`` string imported
-only when asked for, so a broken plugin never breaks the others and its
-failure names it.
+A planner is a ``"module:Class"`` string imported only when asked for (``planner.plugins.load``), so a
+broken plugin never breaks the others and its failure names it.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Mapping
 from typing import Any
 
 from hrc_errors import UserError
 from planner.base import Planner
-from planner.plugins import discovered
+from planner.plugins import discovered, load
 
 GROUP = "hrc_twin.planners"
 
@@ -34,27 +32,12 @@ class PlannerError(UserError):
     """A planner id is unknown or its plugin failed to load."""
 
 
-def _discovered() -> dict[str, str]:
-    return discovered(GROUP, BUILTIN)
-
-
 def available_planners() -> list[str]:
-    return sorted(_discovered())
+    return sorted(discovered(GROUP, BUILTIN))
 
 
 def load_class(planner_id: str) -> type:
-    table = _discovered()
-    if planner_id not in table:
-        raise PlannerError(
-            f"unknown planner {planner_id!r}; known: {', '.join(sorted(table))}"
-        )
-    target = table[planner_id]
-    module_name, _, attr = target.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-        return getattr(module, attr)
-    except Exception as exc:  # noqa: BLE001 - any plugin failure is reported by name
-        raise PlannerError(f"planner plugin {planner_id!r} ({target}) failed to load: {exc}") from exc
+    return load(GROUP, planner_id, BUILTIN, "planner", PlannerError)
 
 
 def make(planner_id: str, product=None, config: Mapping[str, Any] | None = None) -> Planner:

@@ -6,12 +6,12 @@ imported only when ``cnn-v1`` is asked for.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 from hrc_errors import UserError
 from planner.domain import Product
-from planner.plugins import discovered
+from planner.plugins import discovered, load
 from planner.predictor.base import HumanPredictor, NonePredictor, Prediction, sector_angle, sector_of
 
 GROUP = "hrc_twin.predictors"
@@ -29,19 +29,15 @@ KNOWN = tuple(BUILTIN)
 class PredictorError(UserError, ValueError):
     """Unknown predictor id or unusable predictor configuration."""
 
-    @staticmethod
-    def unknown(predictor_id: str) -> str:
-        return f"unknown predictor {predictor_id!r}; known: {', '.join(known_predictors())}"
 
-
-def _discovered() -> dict[str, str]:
-    return discovered(GROUP, BUILTIN)
+def _ordered(ids: Iterable[str]) -> list[str]:
+    """Built-in ids first, then the plugins' (sorted)."""
+    return [*KNOWN, *sorted(k for k in ids if k not in BUILTIN)]
 
 
 def known_predictors() -> list[str]:
     """Built-in ids first, then those plugins add through the ``hrc_twin.predictors`` entry points."""
-    table = _discovered()
-    return [*KNOWN, *sorted(k for k in table if k not in BUILTIN)]
+    return _ordered(discovered(GROUP, BUILTIN))
 
 
 def _make_none(product: Product | None, cfg: Mapping[str, Any]) -> HumanPredictor:  # noqa: ARG001
@@ -95,17 +91,7 @@ def make_predictor(predictor_id: str, product: Product | None = None,
     Raises:
         PredictorError: for an unknown id, listing the known ones, or a plugin that fails to load.
     """
-    import importlib
-
-    table = _discovered()
-    if predictor_id not in table:
-        raise PredictorError(PredictorError.unknown(predictor_id))
-    target = table[predictor_id]
-    module_name, _, attr = target.partition(":")
-    try:
-        factory = getattr(importlib.import_module(module_name), attr)
-    except Exception as exc:  # noqa: BLE001 - any plugin failure is reported by name
-        raise PredictorError(f"predictor plugin {predictor_id!r} ({target}) failed to load: {exc}") from exc
+    factory = load(GROUP, predictor_id, BUILTIN, "predictor", PredictorError, order=_ordered)
     return factory(product, dict(config or {}))
 
 

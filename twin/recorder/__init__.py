@@ -12,12 +12,11 @@ imported only when a run asks for that sink.
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from planner.plugins import discovered
+from planner.plugins import discovered, load
 from twin.events import CanFrame, Frame, Record
 
 
@@ -107,23 +106,12 @@ class SinkContext:
     body_radii: Any = None  # the operator's capsule radii (m), twin.body.CAPSULES order
 
 
-def _discovered() -> dict[str, str]:
-    return discovered(GROUP, BUILTIN)
-
-
 def available_sinks() -> list[str]:
-    return sorted(_discovered())
+    return sorted(discovered(GROUP, BUILTIN))
 
 
 def make_sink(name: str, out_dir: Path, context: SinkContext) -> Sink:
-    table = _discovered()
-    if name not in table:
-        raise SinkError(f"unknown sink {name!r}; known: {', '.join(sorted(table))}")
-    module_name, _, attr = table[name].partition(":")
-    try:
-        factory = getattr(importlib.import_module(module_name), attr)
-    except Exception as exc:  # noqa: BLE001 - any plugin failure is reported by name
-        raise SinkError(f"sink plugin {name!r} ({table[name]}) failed to load: {exc}") from exc
+    factory = load(GROUP, name, BUILTIN, "sink", SinkError)
     return factory(Path(out_dir), context)
 
 
