@@ -11,11 +11,7 @@ import math
 
 from twin import events as ev
 from twin.components.clock import NEVER, clock
-from twin.errors import UserError
-
-
-class TwinError(UserError):
-    """A run cannot start (bad scenario for the cell, unreachable task, no emulator...)."""
+from twin.errors import TwinError
 
 
 class EmulatorUnavailable(TwinError):
