@@ -8,6 +8,9 @@ The build is a no-op when the sources are unchanged.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
+
+import pytest
 
 
 def pytest_configure(config) -> None:  # noqa: ANN001 - pytest hook
@@ -17,3 +20,15 @@ def pytest_configure(config) -> None:  # noqa: ANN001 - pytest hook
         build.build(quiet=True)
     except build.BuildError as exc:  # the FMU tests then fail with fmu_path()'s reason
         print(f"tests/conftest.py: cannot build the FMU: {exc}", file=sys.stderr)
+
+
+@pytest.fixture(scope="session")
+def built_fmu() -> Path:
+    """The human-motion FMU a run finds (``twin.human_fmu.fmu_path``); the test skips, with fmu_path()'s reason,
+    where none is built."""
+    from twin.human_fmu import HumanFMUError, fmu_path
+
+    try:
+        return fmu_path()
+    except HumanFMUError as exc:
+        pytest.skip(str(exc))

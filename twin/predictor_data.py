@@ -12,7 +12,8 @@ vector from the task to the mean of the unfinished tasks). So the predictor
 learns the same human the twin simulates, noise and off-script moves
 included.
 
-One FMU instance serves a whole data set; the hand speed parameter is raised
+One FMU instance -- the twin's own adapter, ``twin.human_fmu.HumanFMU``, on the FMU a run finds
+(``fmu_path``) -- serves a whole data set; the hand speed parameter is raised
 (it changes how long a reach takes, not where the hand stands by) so that a
 sample costs a handful of FMU steps. Time is ``t = n * h`` on an integer
 step counter.
@@ -20,10 +21,7 @@ step counter.
 
 from __future__ import annotations
 
-import importlib.resources
 import math
-import shutil
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,12 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from hrc_errors import UserError
-from planner.predictor.base import COMFORT_DISTANCE, sector_of
+from planner.predictor.base import COMFORT_DISTANCE, sector_of, standby_hint  # standby_hint: the twin's, re-exported
 from planner.predictor.image import Window, hand_window, render
 from planner.predictor.rule import rule_direction
+from twin.human_fmu import HumanFMU, HumanFMUError
 
-# The package's FMU (twin.human_fmu.fmu_path finds the one a run uses, the per-user copy included).
-DEFAULT_FMU = Path(str(importlib.resources.files("fmus"))) / "build" / "human_motion.fmu"
 STEP = 0.05           # s, FMU communication step
 DATA_HAND_SPEED = 2.0  # m/s, only shortens the reach
 DATA_WORK_TIME = 0.1   # s
@@ -72,15 +69,6 @@ class Dataset:
     rule_labels: np.ndarray  # (N,) int64, rule-v1's sector (-1: rule-v1 predicts no move)
     intended: np.ndarray    # (N,) int64, the FMU's intended sector before noise
     offscript: np.ndarray   # (N,) bool
-
-
-def standby_hint(task_xy: np.ndarray, unfinished_xy: np.ndarray) -> tuple[float, float]:
-    """The twin's stand-by hint (000 Sec. III-A Case II): unit vector from the task to the unfinished tasks' mean."""
-    if len(unfinished_xy) == 0:
-        return (0.0, 0.0)
-    m = unfinished_xy.mean(axis=0) - task_xy
-    n = math.hypot(float(m[0]), float(m[1]))
-    return (float(m[0] / n), float(m[1] / n)) if n > 1e-9 else (0.0, 0.0)
 
 
 def random_scene(rng: np.random.Generator) -> Scene:
@@ -123,88 +111,51 @@ def rule_sector(scene: Scene, comfort_distance: float = COMFORT_DISTANCE) -> int
 
 
 class FMUHuman:
-    """The human-motion FMU driven through fmpy, one stand-by move per call."""
+    """The human-motion FMU through the twin's own adapter (:class:`twin.human_fmu.HumanFMU`), one stand-by move
+    per call.
 
-    NEEDED_IN = ("target_x", "target_y", "target_z", "command", "work_time", "condition",
-                 "robot_x", "robot_y", "robot_z", "hint_x", "hint_y")
-    NEEDED_OUT = ("standby_x", "standby_y", "standby_direction", "state")
+    Args:
+        fmu: The ``.fmu`` file; default the one a run uses (:func:`twin.human_fmu.fmu_path`).
+        seed: The FMU's ``seed`` parameter.
 
-    def __init__(self, fmu: Path | str = DEFAULT_FMU, seed: int = 0) -> None:
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
+    Raises:
+        DataError: no FMU found, or one the adapter refuses (built before the body model...).
+    """
 
-        path = Path(fmu)
-        if not path.is_file():
-            raise DataError(f"{path}: human-motion FMU not found (build it with `make fmu`)")
-        md = read_model_description(str(path))
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.types = {v.name: v.type for v in md.modelVariables}
-        missing = [n for n in self.NEEDED_IN + self.NEEDED_OUT if n not in self.vr]
-        if missing:
-            raise DataError(f"{path}: FMU lacks variables {', '.join(missing)}")
-        self._dir = extract(str(path), unzipdir=tempfile.mkdtemp(prefix="hrc_fmu_"))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName="human_data")
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self._set({"seed": int(seed), "hand_speed": DATA_HAND_SPEED})
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+    def __init__(self, fmu: Path | str | None = None, seed: int = 0) -> None:
+        if fmu is not None and not Path(fmu).is_file():
+            raise DataError(f"{fmu}: human-motion FMU not found (build it with `make fmu`)")
+        try:
+            self.fmu = HumanFMU(fmu, "human_data", {"seed": int(seed), "hand_speed": DATA_HAND_SPEED})
+        except HumanFMUError as exc:
+            raise DataError(str(exc)) from exc
         self.n = 0
-        self.count_name = "standby_count" if "standby_count" in self.vr else None
-        self.has_intended = "standby_intended" in self.vr
-        self.has_offscript = "standby_offscript" in self.vr
-
-    def _set(self, values: dict[str, float | int]) -> None:
-        reals = [(self.vr[k], float(v)) for k, v in values.items() if k in self.vr and self.types[k] == "Real"]
-        ints = [(self.vr[k], int(v)) for k, v in values.items() if k in self.vr and self.types[k] != "Real"]
-        if reals:
-            self.fmu.setReal([r for r, _ in reals], [v for _, v in reals])
-        if ints:
-            self.fmu.setInteger([r for r, _ in ints], [v for _, v in ints])
-
-    def _get(self, name: str) -> float:
-        if self.types[name] == "Real":
-            return self.fmu.getReal([self.vr[name]])[0]
-        return self.fmu.getInteger([self.vr[name]])[0]
 
     def standby(self, target: np.ndarray, robot: np.ndarray, hint: tuple[float, float]) -> dict[str, float]:
         """Do one task at ``target`` and return the FMU's stand-by outputs after it."""
-        count0 = self._get(self.count_name) if self.count_name else None
-        self._set({"robot_x": robot[0], "robot_y": robot[1], "robot_z": robot[2], "hint_x": hint[0],
-                   "hint_y": hint[1], "condition": 0, "work_time": DATA_WORK_TIME,
-                   "target_x": target[0], "target_y": target[1], "target_z": target[2], "command": 1})
-        seen_work = False
+        count0 = self.fmu.outputs().standby_count
+        self.fmu.set_inputs(robot_x=robot[0], robot_y=robot[1], robot_z=robot[2], hint_x=hint[0], hint_y=hint[1],
+                            condition=0, work_time=DATA_WORK_TIME, target_x=target[0], target_y=target[1],
+                            target_z=target[2], command=1)
         for _ in range(MAX_STEPS):
-            self.fmu.doStep(currentCommunicationPoint=self.n * STEP, communicationStepSize=STEP)
+            self.fmu.do_step(self.n * STEP, STEP)
             self.n += 1
-            if self.count_name:
-                if self._get(self.count_name) != count0:
-                    break
-            else:
-                st = self._get("state")
-                seen_work = seen_work or st == 2
-                if seen_work and st in (0, 3):
-                    break
+            out = self.fmu.outputs()
+            if out.standby_count != count0:
+                break
         else:
             raise DataError("the FMU hand never finished the task")
-        out = {"direction": int(self._get("standby_direction")), "x": self._get("standby_x"),
-               "y": self._get("standby_y")}
-        out["intended"] = int(self._get("standby_intended")) if self.has_intended else -1
-        out["offscript"] = bool(self._get("standby_offscript")) if self.has_offscript else False
-        return out
+        return {"direction": out.standby_direction, "x": out.standby_x, "y": out.standby_y,
+                "intended": out.standby_intended, "offscript": bool(out.standby_offscript)}
 
     def close(self) -> None:
-        try:
-            self.fmu.terminate()
-            self.fmu.freeInstance()
-        finally:
-            shutil.rmtree(self._dir, ignore_errors=True)
+        self.fmu.terminate()
 
 
-def generate(n: int, seed: int, fmu: Path | str = DEFAULT_FMU, *, size: int = 64, half_width: float = 0.32,
+def generate(n: int, seed: int, fmu: Path | str | None = None, *, size: int = 64, half_width: float = 0.32,
              progress: Callable[[int], None] | None = None) -> Dataset:
-    """``n`` labelled scenario images from seeded random scenes (deterministic for a seed)."""
+    """``n`` labelled scenario images from seeded random scenes (deterministic for a seed); ``fmu`` default: the
+    one a run uses (:func:`twin.human_fmu.fmu_path`)."""
     rng = np.random.default_rng(seed)
     human = FMUHuman(fmu, seed=int(rng.integers(1, 2**31 - 1)))
     images = np.empty((n, size, size, 3), dtype=np.uint8)

@@ -75,6 +75,21 @@ def offset(position: Vec3, angle_rad: float, distance: float) -> Vec3:
     return (position[0] + distance * math.cos(angle_rad), position[1] + distance * math.sin(angle_rad), position[2])
 
 
+def standby_hint(task_xy, unfinished_xy) -> tuple[float, float]:
+    """The twin's stand-by hint to the human FMU (000 Sec. III-A Case II): the unit vector from the task to the
+    mean of the unfinished tasks, ``(0, 0)`` with none left or the mean on the task.
+
+    Args:
+        task_xy: The finished task's ``(x, y)`` (a numpy array).
+        unfinished_xy: The unfinished tasks' ``(x, y)``, shape ``(n, 2)`` (a numpy array).
+    """
+    if len(unfinished_xy) == 0:
+        return (0.0, 0.0)
+    m = unfinished_xy.mean(axis=0) - task_xy
+    n = math.hypot(float(m[0]), float(m[1]))
+    return (float(m[0] / n), float(m[1] / n)) if n > 1e-9 else (0.0, 0.0)
+
+
 def unfinished(state: CellState, task_id: str, product: Product) -> list[str]:
     """Tasks still to do once ``task_id`` is finished, in ``state.remaining`` order."""
     return [t for t in state.remaining if t != task_id]

@@ -23,7 +23,7 @@ from planner.predictor.image import (
     robot_colour,
 )
 from planner.predictor.rule import rule_direction
-from twin.predictor_data import DEFAULT_FMU, FMUHuman, Scene, random_scene, rule_sector, standby_hint
+from twin.predictor_data import DataError, FMUHuman, Scene, random_scene, rule_sector, standby_hint
 from twin.scenario import load
 
 
@@ -88,11 +88,10 @@ def test_rule_comfort_distance_is_3d() -> None:
     assert near == pytest.approx(math.pi / 2)
 
 
-@pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
-def test_rule_matches_the_fmu_where_000_readings_coincide() -> None:
+def test_rule_matches_the_fmu_where_000_readings_coincide(built_fmu) -> None:
     """With one unfinished task the twin's hint and 000's mean direction agree: rule-v1 = FMU's intended sector."""
     rng = np.random.default_rng(3)
-    human = FMUHuman(DEFAULT_FMU, seed=5)
+    human = FMUHuman(built_fmu, seed=5)
     try:
         n = 0
         for _ in range(400):
@@ -113,6 +112,21 @@ def test_rule_matches_the_fmu_where_000_readings_coincide() -> None:
         assert n > 300
     finally:
         human.close()
+
+
+def test_standby_hint_is_one_formula() -> None:
+    """The twin's hint (planner.predictor.base) is the one that labels the training data (twin.predictor_data)."""
+    from planner.predictor import base
+
+    assert standby_hint is base.standby_hint
+    assert standby_hint(np.array([0.5, 0.0]), np.array([[0.5, 0.3], [0.5, 0.1]])) == (0.0, 1.0)
+    assert standby_hint(np.array([0.5, 0.0]), np.empty((0, 2))) == (0.0, 0.0)
+    assert standby_hint(np.array([0.5, 0.0]), np.array([[0.4, 0.0], [0.6, 0.0]])) == (0.0, 0.0)
+
+
+def test_data_fmu_missing_is_one_line(tmp_path) -> None:
+    with pytest.raises(DataError, match="human-motion FMU not found"):
+        FMUHuman(tmp_path / "none.fmu")
 
 
 def test_images_follow_000_fig_6() -> None:

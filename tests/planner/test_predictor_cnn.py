@@ -14,10 +14,10 @@ from planner.predictor.base import sector_angle
 from planner.predictor.cnn import SHIPPED, DirectionCNN
 from planner.predictor.image import Window, render
 from planner.predictor.train import predict_labels, split_indices, train
-from twin.predictor_data import DEFAULT_FMU, generate
+from twin.predictor_data import generate
 from twin.scenario import load
 
-needs_fmu = pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
+needs_fmu = pytest.mark.usefixtures("built_fmu")
 
 # The shipped weights score 0.852 on their own held-out split of 14 400 scenes (planner/predictor/cnn_v1.json;
 # rule-v1 0.760 there). On 400 fresh scenes one standard error is ~1.8 points: 0.78 is about four below, and far

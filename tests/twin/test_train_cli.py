@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 
 from planner.predictor import make_predictor
-from twin.predictor_data import DEFAULT_FMU
 
 TWIN = [str(Path(sys.executable).with_name("twin"))]
 
@@ -38,7 +37,7 @@ def test_plan_with_unknown_predictor_exits_2() -> None:
     assert "known: none, rule-v1, cnn-v1" in r.stderr and "Traceback" not in r.stderr
 
 
-@pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
+@pytest.mark.usefixtures("built_fmu")
 def test_small_training_run_writes_weights_and_report(tmp_path: Path) -> None:
     out = tmp_path / "w.pt"
     r = _run("train-predictor", "--samples", "300", "--epochs", "1", "--seed", "4", "--out", str(out))
@@ -54,7 +53,7 @@ def test_small_training_run_writes_weights_and_report(tmp_path: Path) -> None:
     assert pred.meta["samples"] == 300
 
 
-@pytest.mark.skipif(not DEFAULT_FMU.is_file(), reason="human-motion FMU not built (make fmu)")
+@pytest.mark.usefixtures("built_fmu")
 def test_predictors_are_scored_on_the_twins_own_stand_by_moves() -> None:
     """The in-twin check sees every stand-by move of the run, and both predictors judge the same moves."""
     from twin.perf.rhc import twin_rounds

@@ -116,16 +116,27 @@ def latency(episodes: int = 30) -> dict[str, Any]:
     return rows
 
 
+def _no_fmu() -> dict[str, str] | None:
+    """``{"skipped": why}`` where no human-motion FMU is found (``twin.human_fmu.fmu_path``), else None."""
+    from twin.human_fmu import HumanFMUError, fmu_path
+
+    try:
+        fmu_path()
+    except HumanFMUError as exc:
+        return {"skipped": str(exc)}
+    return None
+
+
 def cnn(scenes: int = 3000, seed: int = 20261212) -> dict[str, Any]:
     """cnn-v1 (shipped weights) vs rule-v1 on fresh FMU scenes; single-image inference time."""
     import torch
 
     from planner.predictor.cnn import CNNPredictor, to_tensor
     from planner.predictor.train import predict_labels
-    from twin.predictor_data import DEFAULT_FMU, generate
+    from twin.predictor_data import generate
 
-    if not DEFAULT_FMU.is_file():
-        return {"skipped": f"{DEFAULT_FMU} not built"}
+    if (missing := _no_fmu()) is not None:
+        return missing
     data = generate(scenes, seed)
     pred = CNNPredictor.load()
     torch.set_num_threads(1)
@@ -158,11 +169,10 @@ def twin_rounds(seeds: int = 2, planners: tuple[str, ...] = ("greedy-v1", "rhc-v
     from planner.predictor import make_predictor
     from twin.config import resolve
     from twin.orchestrator import Twin
-    from twin.predictor_data import DEFAULT_FMU
     from twin.scenario import load, shipped_names
 
-    if not DEFAULT_FMU.is_file():
-        return {"skipped": f"{DEFAULT_FMU} not built"}
+    if (missing := _no_fmu()) is not None:
+        return missing
     rows: list[dict[str, Any]] = []
 
     class ShadowTwin(Twin):
