@@ -170,28 +170,14 @@ def _plt():
 
 
 def gantt_png(res, path: Path, title: str) -> Path:
-    """001 Fig. 15 style: one lane per worker, a bar per task (moving hatched, working solid)."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 2.4))
-    lanes = {"human": 1, "robot": 0}
-    colours = {"human": "tab:orange", "robot": "tab:blue"}
-    for s in res.segments:
-        y = lanes[s.worker]
-        ax.barh(y, s.t1 - s.t0, left=s.t0, height=0.5, color="white", edgecolor=colours[s.worker], hatch="//")
-        ax.barh(y, s.t2 - s.t1, left=s.t1, height=0.5, color=colours[s.worker],
-                edgecolor="k" if s.outcome == "done" else "red")
-        ax.text(s.t1 + (s.t2 - s.t1) / 2, y, s.task, ha="center", va="center", fontsize=7, color="white")
-    for v in res.violations:
-        if _kind(v) == "separation":
-            ax.axvline(_vt(v), color="red", lw=1.2, ls="--")
-    ax.set_yticks([0, 1], ["cobot", "human"])
-    ax.set_xlabel("time [s] (hatched: moving, solid: removing; red dashed: separation breached)")
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    """001 Fig. 15 style (the review's chart, ``twin.review.plots.gantt``): one lane per worker, a bar per task
+    (moving hatched, removing solid), the separation breaches as red dotted lines."""
+    from twin.review.plots import gantt
+
+    bars = [{"task": s.task, "worker": s.worker, "start_s": s.t0, "work_s": s.t1, "end_s": s.t2,
+             "outcome": s.outcome} for s in res.segments]
+    breaches = [_vt(v) for v in res.violations if _kind(v) == "separation"]
+    return gantt(bars, (), (), max((s.t2 for s in res.segments), default=0.0), path, title, breaches=breaches)
 
 
 # --- 000 --------------------------------------------------------------------------------------------------------

@@ -93,3 +93,24 @@ def test_bad_paper_is_one_line_exit_2(tmp_path, capsys) -> None:
     assert main(["reproduce", "--paper", "004", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--paper" in err[0]
+
+
+def test_gantt_of_an_evaluator_result_is_the_reviews_chart(tmp_path, monkeypatch) -> None:
+    """twin reproduce draws its Gantt charts with the review's renderer: moving hatched, then removing."""
+    from planner.evaluator import run_planner
+    from twin import reproduce
+    from twin.review import plots
+    from twin.scenario import load
+
+    res = run_planner(load("stackelberg_case1").product, "nongame-v1", record_latency=False)
+    drawn = []
+    monkeypatch.setattr(plots, "gantt", lambda bars, *a, **k: drawn.append((bars, a, k)) or a[3])
+    assert reproduce.gantt_png(res, tmp_path / "g.png", "case 1") == tmp_path / "g.png"
+    ((bars, (rounds, stops, end_s, _path, title), kw),) = drawn
+    assert [(b["task"], b["start_s"], b["work_s"], b["end_s"]) for b in bars] == [
+        (s.task, s.t0, s.t1, s.t2) for s in res.segments]
+    assert rounds == () and stops == () and end_s == max(s.t2 for s in res.segments) and title == "case 1"
+    assert kw["breaches"] == [reproduce._vt(v) for v in res.violations if reproduce._kind(v) == "separation"]
+    monkeypatch.undo()
+    png = plots.gantt(bars, (), (), end_s, tmp_path / "b.png", "case 1", breaches=[1.0])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -41,18 +41,23 @@ def _save(fig, path: Path) -> Path:
 
 def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
           stops: Sequence[tuple[float, float]], end_s: float, path: Path, title: str = "",
-          interventions: Sequence[dict[str, Any]] = (), pauses: Sequence[tuple[float, float]] = ()) -> Path:
-    """Human and robot tasks over simulated time (001 Fig. 15 style).
+          interventions: Sequence[dict[str, Any]] = (), pauses: Sequence[tuple[float, float]] = (),
+          breaches: Sequence[float] = ()) -> Path:
+    """Human and robot tasks over simulated time (001 Fig. 15 style): the review's chart of a run and
+    ``twin reproduce``'s of an evaluator result.
 
     Args:
-        bars: ``{task, worker, start_s, end_s, outcome}`` (an attempt still running has ``outcome="running"``).
+        bars: ``{task, worker, start_s, end_s, outcome}`` (an attempt still running has ``outcome="running"``);
+            with ``work_s`` the worker moves from ``start_s`` (hatched, white) and removes from ``work_s``.
         rounds: ``{round, t_s, replan}`` -- every planning round is a tick; a re-plan (the round right after a
-            failure) a red dashed line.
+            failure) a red dashed line. With none (an evaluator result) the legend leaves out what only a
+            run's log has (running attempts, stops, rounds).
         stops: protective stops as ``(start_s, end_s)``.
         end_s: the end of the time axis.
         interventions: the supervisor's actions (``/supervisor``): vetoes, reassigns, hazard marks and
             parameter changes are marked at their time (refused ones hollow); approvals are not drawn.
         pauses: supervisor pauses as ``(start_s, end_s)``, shaded.
+        breaches: times the separation was breached, red dotted lines.
     """
     fig, ax = plt.subplots(figsize=(11, 2.9))
     rows = {"robot": 0, "human": 1}
@@ -62,12 +67,19 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
         y = rows[b["worker"]]
         failed = b["outcome"] not in ("done", "running")
         colour = FAIL_COLOUR if failed else WORKER_COLOURS[b["worker"]]
-        width = max(b["end_s"] - b["start_s"], 1e-3)
-        ax.barh(y, width, left=b["start_s"], height=0.6, color=colour, edgecolor="black", lw=0.6,
+        start = b["start_s"]
+        if b.get("work_s") is not None and b["work_s"] > start:
+            ax.barh(y, b["work_s"] - start, left=start, height=0.6, color="white",
+                    edgecolor=WORKER_COLOURS[b["worker"]], lw=0.6, hatch="//", zorder=2)
+            start = b["work_s"]
+        width = max(b["end_s"] - start, 1e-3)
+        ax.barh(y, width, left=start, height=0.6, color=colour, edgecolor="black", lw=0.6,
                 hatch="///" if failed else ("..." if b["outcome"] == "running" else None), zorder=2)
         box = {"facecolor": "white", "alpha": 0.85, "lw": 0, "pad": 1.0} if failed or b["outcome"] == "running" else None
-        ax.text(b["start_s"] + width / 2, y, str(b["task"]), ha="center", va="center", fontsize=8,
+        ax.text(start + width / 2, y, str(b["task"]), ha="center", va="center", fontsize=8,
                 color="black" if box else "white", bbox=box, zorder=3)
+    for t in breaches:
+        ax.axvline(t, color=FAIL_COLOUR, ls=":", lw=1.4, zorder=1)
     for s0, s1 in pauses:
         ax.axvspan(s0, s1, color=PAUSE_COLOUR, alpha=0.25, lw=0, zorder=0)
     for iv in interventions:
@@ -90,11 +102,16 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
     ax.grid(axis="x", alpha=0.3)
     handles = [Patch(color=WORKER_COLOURS["human"], label="human task"),
                Patch(color=WORKER_COLOURS["robot"], label="robot task"),
-               Patch(facecolor=FAIL_COLOUR, hatch="///", edgecolor="black", label="failed attempt"),
-               Patch(facecolor="white", hatch="...", edgecolor="black", label="running at the end"),
-               Patch(color=STOP_COLOUR, alpha=0.35, label="protective stop"),
-               plt.Line2D([], [], color=FAIL_COLOUR, ls="--", label="re-plan"),
-               plt.Line2D([], [], color="#555555", marker="v", ls="", label="planning round")]
+               Patch(facecolor=FAIL_COLOUR, hatch="///", edgecolor="black", label="failed attempt")]
+    if any(b.get("work_s") is not None for b in bars):
+        handles.append(Patch(facecolor="white", hatch="//", edgecolor="#555555", label="moving"))
+    if rounds:
+        handles += [Patch(facecolor="white", hatch="...", edgecolor="black", label="running at the end"),
+                    Patch(color=STOP_COLOUR, alpha=0.35, label="protective stop"),
+                    plt.Line2D([], [], color=FAIL_COLOUR, ls="--", label="re-plan"),
+                    plt.Line2D([], [], color="#555555", marker="v", ls="", label="planning round")]
+    if breaches:
+        handles.append(plt.Line2D([], [], color=FAIL_COLOUR, ls=":", lw=1.4, label="separation breached"))
     if interventions or pauses:
         handles += [plt.Line2D([], [], marker=m, color=c, ls="", label=f"supervisor {a}")
                     for a, (m, c) in SUPERVISOR_MARKS.items() if any(i["action"] == a for i in interventions)]
