@@ -63,7 +63,6 @@ class TwinConfig:
     # Pace simulated time to the wall clock (hardware or another process in the loop). Default: on
     # exactly when the screwdriver emulator runs as its own, real-time process.
     realtime: bool | None = None
-    handover_after: int | None = None  # hand a task the robot keeps failing to the human
     ssm: SSMConfig = field(default_factory=SSMConfig)
     # Liveness (twin.watchdog): simulated seconds without progress before a stall is handled, and the
     # failures of one (task, worker) pairing after which it is blocked (planner.rules.FailureCap).
