@@ -24,6 +24,12 @@ class Planner(Protocol):
     is free and must assign only free workers to available, allowed tasks.
     ``observe`` receives outcomes (``TaskDone``/``TaskFailed``) so a planner
     can learn or re-plan.
+
+    Optional: ``snapshot() -> state`` and ``restore(state)``, the planner's run
+    state, so that the twin can fork a run (``twin whatif``, a planner that
+    looks ahead). The state may hold the product and the predictor: the twin
+    shares them and deep-copies the rest. A planner without them runs as
+    before, but a fork of a run that needs it is refused.
     """
 
     id: str
@@ -65,6 +71,19 @@ class PlannerBase:
 
     def observe(self, event: Event) -> None:
         return None
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything the planner knows of the run (its attributes); the twin copies it deeply."""
+        return dict(vars(self))
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        vars(self).clear()
+        vars(self).update(state)
+
+
+def can_fork(planner: object) -> bool:
+    """Whether a planner offers ``snapshot``/``restore`` (a fork of the twin needs both)."""
+    return callable(getattr(planner, "snapshot", None)) and callable(getattr(planner, "restore", None))
 
 
 def excluded_tasks(planner: object) -> frozenset[str]:

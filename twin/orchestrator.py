@@ -51,7 +51,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -75,6 +75,7 @@ from twin.components.round import PlannerRound
 from twin.components.safety import SafetyComponent
 from twin.components.screwdriver import EmulatorUnavailable, ScrewdriverLink, TwinError
 from twin.components.state import Active, RunState
+from twin.context import Context, ForkError, Snapshot
 from twin.config import TwinConfig  # noqa: F401 - re-exported: the twin's configuration
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig  # noqa: F401
@@ -84,6 +85,18 @@ __all__ = ["EmulatorUnavailable", "Twin", "TwinConfig", "TwinError", "VETO_HOLD_
 
 # Simulated seconds a vetoed pairing stays out of the rounds when nothing else changes (twin/live/session.py).
 VETO_HOLD_S = 5.0
+
+# What Twin._tick returns where the run pauses for its caller (not an end reason).
+PAUSED = "paused"
+
+
+@dataclass(frozen=True)
+class Forced:
+    """A decision a what-if imposes on one round: ``assignments`` replace the planner's (``merge``: only
+    for the workers they name, the planner deciding for the others)."""
+
+    assignments: tuple[Assignment, ...]
+    merge: bool = False
 
 
 class Twin:
@@ -137,6 +150,15 @@ class Twin:
         self.setup_s = 0.0
         self._estimate_s = 120.0
         self._executed = self._skips = 0  # macro steps run one by one, stretches skipped in one go
+        self.n = 0  # the macro step the loop stands at (t = n * h)
+        self._begun = False
+        # Where the run pauses for its caller (twin.whatif), and the decisions it is told to take.
+        self.pause_at_round: int | None = None
+        self.pause_at_step: int | None = None
+        self.forced: dict[int, Forced] = {}
+        self.keep_round_snapshot = False  # a snapshot before every round (the supervisor's what-if)
+        self.round_snapshot: Snapshot | None = None
+        self._context: Context | None = None  # built at the first snapshot
         self.state = RunState.start(self.product, config.failure_cap)
         self.robot.safety = self.safety
         self.liveness = Liveness(self.state, self.human, self.robot, self.safety, timeout_s=config.watchdog_s,
@@ -168,6 +190,49 @@ class Twin:
     @sr_cell.setter
     def sr_cell(self, value) -> None:
         self.safety.sr_cell = value
+
+    # -- the run's state (twin.context) ------------------------------------------------------
+    def snapshot(self) -> Snapshot:
+        """The whole run's state at the macro step the loop stands at (twin.context lists what it holds).
+
+        Raises:
+            ForkError: a part cannot be saved (a planner without ``snapshot``, a human without FMU state).
+        """
+        if self._context is None:
+            from twin.context import twin_context
+
+            self._context = twin_context(self)
+        return self._context.snapshot(self.n, _clock(self.n, self.h), self.state.round)
+
+    def restore(self, snap: Snapshot) -> None:
+        """Put the run back where ``snap`` was taken (from this twin or one built from the same scenario and
+        configuration); it then goes on exactly as the source did. The recorder is not rewound: what was
+        written stays written."""
+        if self._context is None:
+            from twin.context import twin_context
+
+            self._context = twin_context(self)
+        self._context.restore(snap)
+        self._begun = True
+        self.forced.clear()
+        self.pause_at_round = self.pause_at_step = None
+
+    def fork(self, snap: Snapshot | None = None, *, out_dir: Path | None = None, sinks: list[Any] | None = None,
+             logging: bool = False, planner=None) -> Twin:
+        """A new twin of the same scenario and configuration, restored to ``snap`` (default: now). It records
+        to its own sinks (``out_dir`` with ``logging``, or ``sinks``), or to none; ``planner`` replaces the
+        planner (an object with the same state, e.g. the base of a planner that looks ahead)."""
+        from dataclasses import replace
+
+        snap = self.snapshot() if snap is None else snap
+        cfg = replace(self.cfg, logging=logging and out_dir is not None)
+        components = {"predictor": self.predictor}
+        if planner is not None:
+            components["planner"] = planner
+        branch = Twin(self.scenario, cfg, out_dir, run_id=f"{self.run_id}-fork", components=components,
+                      sinks=sinks)
+        branch.restore(snap)
+        return branch
 
     # -- wiring -------------------------------------------------------------------------
     def _wire(self):
@@ -243,10 +308,13 @@ class Twin:
             raise PredictorError(f"--predictor {self.cfg.predictor}: failed to load: {exc}") from None
 
     # -- the run ------------------------------------------------------------------------
-    def run(self, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
+    def run(self, progress: Callable[[float, float], None] | None = None,
+            on_pause: Callable[[Twin], None] | None = None) -> dict[str, Any]:
         """Run to the end (or ``max_sim_time``); always closes the logs and writes ``summary.json``.
 
-        ``progress(t, estimate)`` is called about once per simulated second.
+        ``progress(t, estimate)`` is called about once per simulated second. ``on_pause(twin)`` is called
+        where the run pauses (:attr:`pause_at_round`, :attr:`pause_at_step`): it may take a snapshot, set
+        the next pause or force a decision; the run then goes on.
         """
         from twin.runfolder import DiskFull, is_disk_full, signals_held, sigterm_as_interrupt
 
@@ -271,7 +339,7 @@ class Twin:
                     self.setup_s = time.perf_counter() - setup0
                     wall0 = time.perf_counter()
                     self._cpu0 = time.process_time()  # CPU seconds of the co-simulation (twin bench reports them)
-                    reason = self._loop(progress)
+                    reason = self._loop(progress, on_pause)
             except KeyboardInterrupt:
                 interrupted = True
                 reason = "interrupted"
@@ -326,56 +394,78 @@ class Twin:
             raise KeyboardInterrupt
 
 
-    def _loop(self, progress) -> str:
-        h = self.h
-        product = self.product
-        s = self.state
-        lockstep = self.cfg.lockstep
-        max_steps = int(round(self.cfg.max_sim_time / h))
-        self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
-                                      self.cfg.seed, h, product.cell.mode))
-        self.human.start()
+    def _loop(self, progress, on_pause=None) -> str:
+        self._begin()
         estimate = self._estimate_s
-        next_progress = 0
-        n = 0
-        realtime = self.cfg.external_emulator if self.cfg.realtime is None else self.cfg.realtime
-        wall0 = time.perf_counter()
+        next_progress = self.n
         while True:
-            self.check_interrupt()
-            t = _clock(n, h)
-            if realtime:
-                # Another process answers on the wall clock: never run ahead of it.
-                ahead = t - (time.perf_counter() - wall0)
-                if ahead > 0:
-                    time.sleep(ahead)
-            if not any(s.active.values()) and rules.nothing_left(
-                    product, s.remaining, s.done, excluded=excluded_tasks(self.planner) if s.remaining else (),
-                    blocked_tasks=s.cap.tasks):
-                s.makespan = t
-                return "blocked" if s.cap.tasks else "finished"
-            if n >= max_steps:
-                return f"max_sim_time {self.cfg.max_sim_time} s reached"
-            held = self.supervisor is not None and self.supervisor.tick(self, t)
-            if s.vetoed and t >= min(s.vetoed.values()) + VETO_HOLD_S - 1e-9:
-                s.vetoed.clear()  # ask again: the hand may have moved on
-                s.need_round = True
-            if held:
-                self.safety.override = 0.0  # paused by the supervisor: the robot holds, no round starts
-            if s.need_round and s.free_workers() and s.remaining and not held:
-                self.human.sync(t, self.robot.tcp())  # the FMU reaches t with its old inputs before a decision
-                self._round(t)
-            k = 0 if lockstep else self._quiet_steps(n, max_steps)
-            if k:
-                self._skip(n, k)
-                n += k
-            else:
-                self._step(n)
-                n += 1
-            if s.stop_reason is not None:
-                return s.stop_reason
-            if progress is not None and n >= next_progress:
-                progress(n * h, estimate)
-                next_progress = n + int(round(1.0 / h))
+            reason = self._tick()
+            if reason is PAUSED:
+                if on_pause is not None:
+                    on_pause(self)
+                continue
+            if reason is not None:
+                return reason
+            if progress is not None and self.n >= next_progress:
+                progress(self.n * self.h, estimate)
+                next_progress = self.n + int(round(1.0 / self.h))
+
+    def _begin(self) -> None:
+        """The run's first instant: RunStarted, the FMU's outputs after initialisation, the realtime anchor."""
+        product = self.product
+        self._max_steps = int(round(self.cfg.max_sim_time / self.h))
+        self._realtime = self.cfg.external_emulator if self.cfg.realtime is None else self.cfg.realtime
+        self._wall_anchor = time.perf_counter() - self.n * self.h
+        if self.n == 0 and not self._begun:
+            self._emit(0.0, ev.RunStarted(self.run_id, self.scenario.name, self.cfg.planner, self.cfg.predictor,
+                                          self.cfg.seed, self.h, product.cell.mode))
+            self.human.start()
+        self._begun = True
+
+    def _tick(self) -> str | None:
+        """One turn of the loop at macro step ``self.n``: the end checks, a round when one is due, then one
+        macro step or a skipped stretch. Returns the end reason, or None to go on."""
+        self.check_interrupt()
+        h, s = self.h, self.state
+        n = self.n
+        t = _clock(n, h)
+        if self._realtime:
+            # Another process answers on the wall clock: never run ahead of it.
+            ahead = t - (time.perf_counter() - self._wall_anchor)
+            if ahead > 0:
+                time.sleep(ahead)
+        if not any(s.active.values()) and rules.nothing_left(
+                self.product, s.remaining, s.done, excluded=excluded_tasks(self.planner) if s.remaining else (),
+                blocked_tasks=s.cap.tasks):
+            s.makespan = t
+            return "blocked" if s.cap.tasks else "finished"
+        if n >= self._max_steps:
+            return f"max_sim_time {self.cfg.max_sim_time} s reached"
+        if self.pause_at_step is not None and n >= self.pause_at_step:
+            self.pause_at_step = None
+            return PAUSED  # before anything of step n: resuming runs this turn from its start
+        held = self.supervisor is not None and self.supervisor.tick(self, t)
+        if s.vetoed and t >= min(s.vetoed.values()) + VETO_HOLD_S - 1e-9:
+            s.vetoed.clear()  # ask again: the hand may have moved on
+            s.need_round = True
+        if held:
+            self.safety.override = 0.0  # paused by the supervisor: the robot holds, no round starts
+        if s.need_round and s.free_workers() and s.remaining and not held:
+            if self.pause_at_round is not None and s.round + 1 >= self.pause_at_round:
+                self.pause_at_round = None
+                return PAUSED
+            if self.keep_round_snapshot:
+                self.round_snapshot = self.snapshot()  # what a what-if of this round's decision forks from
+            self.human.sync(t, self.robot.tcp())  # the FMU reaches t with its old inputs before a decision
+            self._round(t)
+        k = 0 if self.cfg.lockstep else self._quiet_steps(n, self._max_steps)
+        if k:
+            self._skip(n, k)
+            self.n = n + k
+        else:
+            self._step(n)
+            self.n = n + 1
+        return s.stop_reason
 
     # -- event-driven stepping ---------------------------------------------------------
     def _quiet_steps(self, n: int, max_steps: int) -> int:
@@ -508,7 +598,7 @@ class Twin:
         self._emit(t, ev.RoundStarted(s.round, list(state.remaining), sorted(s.done), free,
                                       list(state.workers["human"].position), list(state.workers["robot"].position),
                                       [f.task for f in s.failures]))
-        r = self.rounds.decide(state, s.round)
+        r = self.rounds.decide(state, s.round, self.forced.pop(s.round, None))
         for v in r.violations:
             self._violation(v)
         s.last_refused = r.refused

@@ -241,9 +241,11 @@ class JointMotion:
         inp.max_acceleration = list(a_p)
         inp.max_jerk = list(j_p)
         inp.synchronization = Synchronization.Phase
-        result = self._otg.calculate(inp, self._traj)
+        traj = Trajectory(6)  # a fresh one, never rewritten: a snapshot of the run may hold the last (twin.context)
+        result = self._otg.calculate(inp, traj)
         if result not in (Result.Working, Result.Finished):
             return PlanResult("error", message=f"ruckig: {result.name}")
+        self._traj = traj
         self._spline = None
         return self._started(q_from, q_to, float(self._traj.duration))
 
@@ -299,9 +301,11 @@ class JointMotion:
         inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [0.0], [0.0]
         inp.target_position, inp.target_velocity, inp.target_acceleration = [1.0], [0.0], [0.0]
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = [sd], [sdd], [sddd]
-        result = self._otg1.calculate(inp, self._traj1)
+        traj = Trajectory(1)
+        result = self._otg1.calculate(inp, traj)
         if result not in (Result.Working, Result.Finished):
             return PlanResult("error", message=f"ruckig: {result.name}")
+        self._traj1 = traj
         self._spline = spline
         return self._started(qs[0], qs[-1], float(self._traj1.duration))
 

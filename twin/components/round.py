@@ -9,11 +9,11 @@ book's admission (``planner.rules.admit``) before the master dispatches it.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from planner import rules
-from planner.domain import Assignment, CellState, Product
+from planner.domain import Assignment, CellState, Decision, Product
 from planner.rules import Violation
 from twin import events as ev
 
@@ -37,9 +37,20 @@ class PlannerRound:
         self.planner_id = planner_id
         self.predictor_id = predictor_id
 
-    def decide(self, state: CellState, round_no: int) -> RoundResult:
+    def decide(self, state: CellState, round_no: int, forced=None) -> RoundResult:
+        """The planner's decision for this round, through the rule book's admission. ``forced``
+        (``twin.orchestrator.Forced``, a what-if's) replaces it, or with ``merge`` only the workers it names."""
         wall = time.perf_counter()
-        decision = self.planner.decide(state)
+        if forced is not None and not forced.merge:
+            decision = Decision(tuple(forced.assignments), note="forced by a what-if")
+        else:
+            decision = self.planner.decide(state)
+            if forced is not None:
+                workers = {a.worker for a in forced.assignments}
+                tasks = {a.task for a in forced.assignments}
+                kept = tuple(a for a in decision.assignments if a.worker not in workers and a.task not in tasks)
+                decision = replace(decision, assignments=(*forced.assignments, *kept),
+                                   note=f"{decision.note}; what-if: {', '.join(f'{a.task}={a.worker}' for a in forced.assignments)}".lstrip("; "))
         latency_ms = (time.perf_counter() - wall) * 1e3
         product = self.product
         assignments, refused = rules.admit(product, state, decision.assignments, blocked=state.blocked)
