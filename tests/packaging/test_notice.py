@@ -53,6 +53,14 @@ def _copied_from_context() -> set[str]:
     return paths
 
 
+def _script(rel: str):
+    """A checkout script (not a package module) imported by path."""
+    spec = importlib.util.spec_from_file_location(Path(rel).stem, ROOT / rel)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _named(path: str) -> bool:
     return re.search(rf"(^|\s){re.escape(path.rstrip('/'))}/(\s|$)", NOTICE, re.M) is not None
 
@@ -65,9 +73,7 @@ def test_every_package_data_directory_is_named_in_notice() -> None:
 
 
 def test_the_fmu_the_build_hook_adds_is_named_in_notice() -> None:
-    spec = importlib.util.spec_from_file_location("fmu_build", ROOT / "fmus" / "build.py")
-    build = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(build)
+    build = _script("fmus/build.py")
     assert _named(build.BUILD_DIR.relative_to(ROOT).as_posix())
 
 
@@ -81,9 +87,7 @@ def test_every_directory_an_image_copies_is_named_in_notice() -> None:
 
 
 def test_third_party_material_of_the_images_is_named_in_notice() -> None:
-    spec = importlib.util.spec_from_file_location("slim_venv", ROOT / "docker" / "slim_venv.py")
-    slim = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(slim)
+    slim = _script("docker/slim_venv.py")
     for robot in slim.ROBOTS_KEPT:
         assert _named(f"robots/{robot}"), f"the images' venv keeps example-robot-data's {robot}"
     if "rerun_cli" in _image_stages():
