@@ -72,12 +72,18 @@ class PlannerBase:
     def observe(self, event: Event) -> None:
         return None
 
+    # Attributes that reset() derives from the product alone (tables, memo caches): right for any state of
+    # the run, so a snapshot leaves them out and a restore keeps the planner's own.
+    snapshot_skip: tuple[str, ...] = ()
+
     def snapshot(self) -> dict[str, Any]:
-        """Everything the planner knows of the run (its attributes); the twin copies it deeply."""
-        return dict(vars(self))
+        """Everything the planner knows of the run (its attributes but ``snapshot_skip``); the twin copies it
+        deeply."""
+        return {k: v for k, v in vars(self).items() if k not in self.snapshot_skip}
 
     def restore(self, state: Mapping[str, Any]) -> None:
-        vars(self).clear()
+        for k in [k for k in vars(self) if k not in state and k not in self.snapshot_skip]:
+            delattr(self, k)
         vars(self).update(state)
 
 

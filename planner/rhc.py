@@ -84,6 +84,10 @@ class RHCPlanner(PlannerBase):
     """
 
     id = "rhc-v1"
+    # Tables of the product and the cost caches (pure functions of positions): not run state.
+    snapshot_skip = ("product", "config", "horizon", "predictor", "_trivial_predictor", "_n", "_ids", "_P", "_eff",
+                     "_ok", "_pred", "_pred_any", "_excl", "_modules_on", "_modmask", "_modmasks", "_simple", "_full",
+                     "_pos", "_pidx", "_cost", "_sorted", "_hpred")
     config_keys = (
         Key("horizon", "int", 3, 1, 50, "receding horizon N (000 Sec. IV); also --horizon"),
         Key("predictor_config", "table", None, help="options of the predictor (standby_distance, "

@@ -62,7 +62,7 @@ class Snapshot:
     data: dict[str, dict[str, Any]]
     parts: dict[str, Any] = field(repr=False)
     shared: list[Any] = field(repr=False, default_factory=list)
-    refs: dict[str, dict[str, Any]] = field(repr=False, default_factory=dict)
+    refs: dict[str, dict[str, Any]] = field(repr=False, default_factory=dict)  # by reference (and shallow lists)
     hooks: dict[str, Any] = field(repr=False, default_factory=dict)  # what the parts' save hooks returned
 
 
@@ -100,10 +100,9 @@ class Context:
                  if part.save is not None and not part.deep}
         refs: dict[str, dict[str, Any]] = {}
         for name, (obj, part) in self.parts.items():
-            for k in part.shallow:
-                data[name][k] = list(getattr(obj, k))
-            if part.refs:
+            if part.refs or part.shallow:
                 refs[name] = {k: getattr(obj, k) for k in part.refs}
+                refs[name].update((k, tuple(getattr(obj, k))) for k in part.shallow)
         return Snapshot(n, t_s, round_no, data, {name: obj for name, (obj, _) in self.parts.items()},
                         list(self.shared), refs, hooks)
 
@@ -123,10 +122,8 @@ class Context:
             deep = values.pop(_DEEP, None)
             for k, v in values.items():
                 setattr(obj, k, v)
-            for k in part.shallow:
-                setattr(obj, k, list(snap.data[name][k]))
             for k, v in snap.refs.get(name, {}).items():
-                setattr(obj, k, v)
+                setattr(obj, k, list(v) if k in part.shallow else v)
             if part.load is not None:
                 part.load(obj, deep if part.deep else snap.hooks.get(name))  # a load never changes saved state
 
