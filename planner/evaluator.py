@@ -43,6 +43,7 @@ import numpy as np
 from planner import rules
 from planner.base import Planner, excluded_tasks
 from planner.domain import (
+    WORKERS,
     CellState,
     Failure,
     Product,
@@ -123,7 +124,8 @@ def evaluate(
 ) -> EvalResult:
     """Run ``planner`` (already ``reset``) over ``product``; see the module docstring."""
     cell = product.cell
-    rng = np.random.default_rng(seed)
+    # Made at the first failure draw: the same stream as one made here, without its cost in a run that draws none.
+    rng: np.random.Generator | None = None
     pos: dict[str, Vec3] = {"human": cell.human_start, "robot": cell.robot_start}
     free_at = {"human": 0.0, "robot": 0.0}
     current: dict[str, Segment | None] = {"human": None, "robot": None}
@@ -140,6 +142,8 @@ def evaluate(
     t = 0.0
     max_rounds = max_rounds or 20 * len(product.tasks) + 20
     n_round = 0
+    sequential = cell.mode == "sequential"
+    clock = time.perf_counter
 
     def settled() -> bool:
         return rules.nothing_left(product, remaining, done, excluded=excluded_tasks(planner), blocked_tasks=cap.tasks)
@@ -165,32 +169,32 @@ def evaluate(
         if worker == "human":
             last_human_task = seg.task
 
-    while remaining or any(current.values()):
+    while remaining or current["human"] is not None or current["robot"] is not None:
         # Complete everything that ends at or before t.
-        for w in ("human", "robot"):
+        for w in WORKERS:
             if current[w] is not None and free_at[w] <= t + 1e-12:
                 finish(w)
-        if remaining and not any(current.values()) and settled():
+        busy = [w for w in WORKERS if current[w] is not None]
+        if remaining and not busy and settled():
             break
         if not remaining:
-            if any(current.values()):
-                t = min(free_at[w] for w in current if current[w] is not None)
+            if busy:
+                t = min(free_at[w] for w in busy)
                 continue
             break
-        free = [w for w in ("human", "robot") if current[w] is None]
-        if cell.mode == "sequential" and len(free) < 2:
-            free = []
-        if not free:
-            t = min(free_at[w] for w in current if current[w] is not None)
+        if busy and (len(busy) == 2 or sequential):  # nobody free, or one free in a sequential cell
+            t = min(free_at[w] for w in busy)
             continue
         n_round += 1
         if n_round > max_rounds:
             end_reason = "deadlock"  # no progress after max_rounds rounds
             break
+        hs, rs = current["human"], current["robot"]
         workers = {
-            w: WorkerState(busy=current[w] is not None, position=pos[w] if current[w] is None else current[w].p1,
-                           task=current[w].task if current[w] else None, free_at=free_at[w])
-            for w in ("human", "robot")
+            "human": WorkerState(hs is not None, pos["human"] if hs is None else hs.p1, None if hs is None else hs.task,
+                                 free_at["human"]),
+            "robot": WorkerState(rs is not None, pos["robot"] if rs is None else rs.p1, None if rs is None else rs.task,
+                                 free_at["robot"]),
         }
         state = CellState(
             t=t,
@@ -200,12 +204,16 @@ def evaluate(
             failures=tuple(failures_seen),
             round=n_round,
             last_human_task=last_human_task,
-            in_progress=tuple(s.task for s in current.values() if s is not None),
+            in_progress=tuple(current[w].task for w in busy),  # type: ignore[union-attr]
             blocked=frozenset(cap.pairs),
         )
-        t_wall = time.perf_counter()
-        decision = planner.decide(state)
-        latency_ms = (time.perf_counter() - t_wall) * 1e3 if record_latency else 0.0
+        if record_latency:
+            t_wall = clock()
+            decision = planner.decide(state)
+            latency_ms = (clock() - t_wall) * 1e3
+        else:
+            decision = planner.decide(state)
+            latency_ms = 0.0
         rounds.append({
             "round": n_round,
             "t_s": round(t, 6),
@@ -225,19 +233,21 @@ def evaluate(
             t1 = t + dist(start, task.position) / speed[w]
             work = task.human_time if w == "human" else task.robot_time
             outcome = "done"
-            if failures and w == "robot" and rules.draw_failure(task, rng)[0]:
-                outcome = "failed"
+            if failures and w == "robot":
+                if rng is None:
+                    rng = np.random.default_rng(seed)
+                if rules.draw_failure(task, rng)[0]:
+                    outcome = "failed"
             seg = Segment(task.id, w, t, t1, t1 + work, start, task.position, outcome)
             segments.append(seg)
             current[w] = seg
             free_at[w] = seg.t2
             pos[w] = task.position
         if not dispatched:
-            busy = [free_at[w] for w in current if current[w] is not None]
             if not busy:
                 end_reason = "deadlock"  # the planner assigned nothing while the cell is idle
                 break
-            t = min(busy)
+            t = min(free_at[w] for w in busy)
 
     makespan = max((s.t2 for s in segments), default=0.0)
     s_index, min_sep = _safety(product, segments, makespan, dt)
@@ -271,8 +281,8 @@ def evaluate(
     )
 
 
-def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) -> np.ndarray:
-    """Sample a worker's piecewise-linear path (move, then hold) on ``grid``."""
+def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) -> list[np.ndarray]:
+    """Sample a worker's piecewise-linear path (move, then hold) on ``grid``: x, y and z."""
     ts = [0.0]
     ps = [start]
     for s in segments:
@@ -282,7 +292,7 @@ def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) 
         ps += [s.p0, s.p1]
     ts_a = np.asarray(ts)
     ps_a = np.asarray(ps, dtype=float)
-    return np.stack([np.interp(grid, ts_a, ps_a[:, k]) for k in range(3)], axis=1)
+    return [np.interp(grid, ts_a, ps_a[:, k]) for k in range(3)]
 
 
 def _safety(product: Product, segments: list[Segment], makespan: float, dt: float) -> tuple[float, float]:
@@ -290,13 +300,20 @@ def _safety(product: Product, segments: list[Segment], makespan: float, dt: floa
         return 0.0, math.inf
     cell = product.cell
     grid = np.arange(0.0, makespan, dt)
-    h = _track(segments, "human", cell.human_start, grid)
-    r = _track(segments, "robot", cell.robot_start, grid)
-    d = np.linalg.norm(h - r, axis=1)
+    hx, hy, hz = _track(segments, "human", cell.human_start, grid)
+    rx, ry, rz = _track(segments, "robot", cell.robot_start, grid)
+    dx, dy, dz = hx - rx, hy - ry, hz - rz
+    # np.linalg.norm(h - r, axis=1) term by term: the squares summed in the same order, so the same bits.
+    d = np.sqrt(dx * dx + dy * dy + dz * dz)
     sr = np.full(grid.shape, rules.safety_range(cell, None))
-    for s in segments:
-        if s.worker == "human":  # 001 Eq. (1): the range in force while the human works on the task
-            sr[(grid >= s.t1) & (grid < s.t2)] = rules.safety_range(cell, product.task(s.task))
+    human = [s for s in segments if s.worker == "human"]
+    if human:
+        # 001 Eq. (1): the range in force while the human works on the task, grid >= t1 and grid < t2 (the
+        # grid rises, so each stretch is one slice).
+        lo = grid.searchsorted([s.t1 for s in human], "left").tolist()
+        hi = grid.searchsorted([s.t2 for s in human], "left").tolist()
+        for s, a, b in zip(human, lo, hi, strict=True):
+            sr[a:b] = rules.safety_range(cell, product.task(s.task))
     s_index = float(np.sum(sr / np.maximum(d, 1e-3)) * dt / makespan)
     return s_index, float(d.min())
 

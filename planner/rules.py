@@ -42,6 +42,11 @@ For a cell state, a worker and a task this module answers
 
 A violation is a typed value, :class:`Violation`, whose ``kind`` is a
 :class:`ViolationKind`; nothing downstream parses its ``detail`` text.
+
+The evaluator and the planners ask these questions tens of thousands of times
+per optimisation, so each product gets its rules once as bit-mask tables
+(:class:`RuleTables`, :func:`tables`): built from the functions here, read by
+them, the same answers in the same order (``tests/planner/test_rule_tables.py``).
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from planner.domain import Assignment, CellSpec, CellState, Product, Task
-from planner.modules import module_allows
+from planner.modules import module_allows, module_allows_mask, module_masks
 
 
 class ViolationKind(StrEnum):
@@ -145,6 +150,11 @@ def unreachable(product: Product, done: Iterable[str]) -> frozenset[str]:
     """
     if not product.has_alternatives:
         return frozenset()
+    done = _collection(done)
+    tab = tables(product)
+    going = tab.mask(done) if tab is not None else None
+    if going is not None and not going & ~tab.product_mask:
+        return tab.id_set(tab.unreachable(going))
     done = set(done)
     out = {t.id for t in product.tasks if t.id not in done and any(exclusive(t, product.task(d)) for d in done)}
     if not out:
@@ -153,6 +163,11 @@ def unreachable(product: Product, done: Iterable[str]) -> frozenset[str]:
 
 
 def _close_over_dependents(product: Product, out: set[str], done: set[str]) -> frozenset[str]:
+    tab = tables(product)
+    if tab is not None:
+        # Ids without a bit drag nothing along: no task of the product names them.
+        start = tab.known_mask(out)
+        return frozenset(out) | tab.id_set(tab.close(start, tab.known_mask(done)) & ~start)
     changed = True
     while changed:
         changed = False
@@ -171,6 +186,13 @@ def available(product: Product, done: Iterable[str], remaining: Iterable[str],
     are neither done nor under way (002 Eq. 16) and, in a cell with ``finish_modules``, whose module may
     start (000 Sec. V Case II, :func:`planner.modules.module_allows` on the tasks done or under way)."""
     done = frozenset(done)
+    in_progress = _collection(in_progress)
+    tab = tables(product)
+    if tab is not None:
+        idx = tab.available(done, remaining, in_progress)
+        if idx is not None:
+            tasks = product.tasks
+            return [tasks[i] for i in idx]
     gone = unreachable(product, done | frozenset(in_progress))
     out = [t for t in (product.task(tid) for tid in remaining) if t.id not in gone and precedence_met(t, done)]
     if product.cell.finish_modules:
@@ -217,6 +239,180 @@ def human_may_do(task: Task) -> bool:
 
 def robot_may_do(task: Task, cell: CellSpec) -> bool:
     return ability_problem("robot", task, cell) is None
+
+
+# -- the same rules as bit-mask tables, built once per product ----------------------------------------------------
+
+class RuleTables:
+    """A product's rules in the bit-mask form of a search (bit i is ``product.tasks[i]``), for the hot loops.
+
+    Every entry is built from the rules above (:func:`exclusive`, :func:`ability_problem`,
+    :func:`planner.modules.module_masks`), so no rule is written twice: the tables only say, per task, which
+    bits a rule looks at. An id the product's tasks name but that is not one of its tasks (an ``after`` of
+    another product) gets a bit above the product's, so precedence on it behaves as on the id sets. A set
+    with an id outside :attr:`bit` has no mask (:meth:`mask` is None) and the caller takes the rule on ids.
+    Get them with :func:`tables`; ``tests/planner/test_rule_tables.py`` holds them against the rules on ids.
+    """
+
+    __slots__ = ("n", "ids", "index", "bit", "product_mask", "after", "after_any", "exclusive", "module", "module_masks",
+                 "ability", "has_alternatives", "finish_modules", "_dependents", "_memo")
+
+    def __init__(self, product: Product) -> None:
+        tasks = product.tasks
+        self.n = len(tasks)
+        self.ids = tuple(t.id for t in tasks)
+        self.index: Mapping[str, int] = dict(product._index)
+        bit = {t.id: 1 << i for i, t in enumerate(tasks)}
+        for t in tasks:
+            for a in (*t.after, *t.after_any):
+                bit.setdefault(a, 1 << len(bit))
+        self.bit: Mapping[str, int] = bit
+        self.product_mask = (1 << self.n) - 1
+
+        def bits(ids: Iterable[str]) -> int:
+            m = 0
+            for a in ids:
+                m |= bit[a]
+            return m
+
+        self.after = tuple(bits(t.after) for t in tasks)             # 000 Eq. (7)
+        self.after_any = tuple(bits(t.after_any) for t in tasks)     # 002 Eq. (9); 0: no OR precedence
+        self.exclusive = tuple(sum(1 << j for j, o in enumerate(tasks) if exclusive(t, o)) for t in tasks)  # 002 Eq. (16)
+        own, masks = module_masks(product)                           # 000 Sec. V Case II
+        self.module = tuple(own)
+        self.module_masks = tuple(masks)
+        self.ability = {w: tuple(ability_problem(w, t, product.cell) for t in tasks) for w in ("human", "robot")}
+        self.has_alternatives = product.has_alternatives
+        self.finish_modules = product.cell.finish_modules
+        # Tasks that hang on others (the only ones an unreachable or blocked task can drag along).
+        self._dependents = tuple((1 << i, self.after[i], self.after_any[i]) for i in range(self.n)
+                                 if self.after[i] or self.after_any[i])
+        self._memo: dict[tuple, tuple[int, ...]] = {}
+
+    def mask(self, ids: Iterable[str]) -> int | None:
+        """The bits of ``ids``, or None when one of them has no bit."""
+        bit = self.bit
+        m = 0
+        for a in ids:
+            b = bit.get(a)
+            if b is None:
+                return None
+            m |= b
+        return m
+
+    def known_mask(self, ids: Iterable[str]) -> int:
+        """The bits of those ``ids`` that have one (the rest cannot touch a rule of this product)."""
+        bit = self.bit
+        m = 0
+        for a in ids:
+            m |= bit.get(a, 0)
+        return m
+
+    def id_set(self, m: int) -> frozenset[str]:
+        """The product's task ids of the bits in ``m``."""
+        return frozenset(tid for i, tid in enumerate(self.ids) if m >> i & 1)
+
+    def precedence_met(self, i: int, done: int) -> bool:
+        """:func:`precedence_met` for task ``i`` on the bits of the done tasks."""
+        any_ = self.after_any[i]
+        return not self.after[i] & ~done and (not any_ or bool(any_ & done))
+
+    def close(self, out: int, done: int) -> int:
+        """``_close_over_dependents`` on bits: add every task not done whose AND predecessor, or every OR
+        predecessor, is in ``out`` (the least fixed point, so the scan order does not matter)."""
+        changed = True
+        while changed:
+            changed = False
+            for b, after, after_any in self._dependents:
+                if (out | done) & b:
+                    continue
+                if after & out or (after_any and not after_any & ~out):
+                    out |= b
+                    changed = True
+        return out
+
+    def unreachable(self, going: int) -> int:
+        """:func:`unreachable` on bits; ``going`` holds product tasks only (bits below ``n``)."""
+        if not self.has_alternatives:
+            return 0
+        out = 0
+        for i, ex in enumerate(self.exclusive):
+            if ex & going and not going >> i & 1:
+                out |= 1 << i
+        return self.close(out, going) if out else 0
+
+    def module_ok(self, taken: int) -> dict[int, bool]:
+        """:func:`planner.modules.module_allows_mask` for each module once: may its tasks start with ``taken``
+        done or under way (000 Sec. V Case II)."""
+        return {own: module_allows_mask(own, self.module_masks, taken) for own in self.module_masks}
+
+    def available(self, done: Iterable[str], remaining: Iterable[str],
+                  in_progress: Iterable[str]) -> Sequence[int] | None:
+        """:func:`available` as task indices, or None (before ``remaining`` is read) when an id has no bit,
+        or an alternative's rule would look up a task the product lacks.
+
+        A pure function of the three sets, so it is memoised on them when they are frozen (a round asks it
+        for each free worker; episodes of one product meet the same states again)."""
+        key = (done, remaining, in_progress)
+        if type(done) is frozenset and type(remaining) is tuple and type(in_progress) in (tuple, frozenset):
+            hit = self._memo.get(key)
+            if hit is None:
+                hit = self._available(done, remaining, in_progress)
+                if hit is None:
+                    return None
+                if len(self._memo) >= MEMO_SIZE:
+                    self._memo.clear()
+                self._memo[key] = hit
+            return hit
+        return self._available(done, remaining, in_progress)
+
+    def _available(self, done: Iterable[str], remaining: Iterable[str],
+                   in_progress: Iterable[str]) -> tuple[int, ...] | None:
+        d = self.mask(done)
+        g = self.mask(in_progress)
+        if d is None or g is None:
+            return None
+        going = d | g
+        if self.has_alternatives and going & ~self.product_mask:
+            return None
+        gone = self.unreachable(going)
+        index = self.index
+        met = self.precedence_met
+        out = []
+        for tid in remaining:
+            i = index[tid]                                           # a KeyError, as Product.task raises
+            if not gone >> i & 1 and met(i, d):
+                out.append(i)
+        if self.finish_modules and out:
+            ok = self.module_ok(going)
+            module = self.module
+            out = [i for i in out if not module[i] or ok[module[i]]]
+        return tuple(out)
+
+
+# Memoised :meth:`RuleTables.available` answers per product.
+MEMO_SIZE = 20_000
+
+_TABLES: dict[int, tuple[Product, RuleTables | None]] = {}
+_TABLES_MAX = 256
+
+
+def tables(product: Product) -> RuleTables | None:
+    """The product's :class:`RuleTables`, built at its first use (None for a product with two tasks of one id,
+    where the rules on ids stay in charge). The cache holds the product, so its ``id`` is not reused."""
+    hit = _TABLES.get(id(product))
+    if hit is not None and hit[0] is product:
+        return hit[1]
+    tab = RuleTables(product) if len(product._index) == len(product.tasks) else None
+    if len(_TABLES) >= _TABLES_MAX:
+        _TABLES.clear()
+    _TABLES[id(product)] = (product, tab)
+    return tab
+
+
+def _collection(ids: Iterable[str]) -> Iterable[str]:
+    """``ids`` as something that can be read twice (a one-shot iterator becomes a tuple)."""
+    return ids if isinstance(ids, (tuple, list, set, frozenset, dict)) else tuple(ids)
 
 
 # -- safety range and separation -------------------------------------------------------------------------------------
@@ -320,29 +516,33 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
         return v(ViolationKind.NOT_IN_POOL, f"unknown task {task_id!r}")
     if worker not in state.workers:
         return v(ViolationKind.WORKER_BUSY, f"unknown worker {worker!r}")
-    if state.workers[worker].busy or any(a.worker == worker for a in taken):
+    if state.workers[worker].busy or (taken and any(a.worker == worker for a in taken)):
         return v(ViolationKind.WORKER_BUSY, f"{worker} is not free")
-    if task_id not in state.remaining or any(a.task == task_id for a in taken):
+    if task_id not in state.remaining or (taken and any(a.task == task_id for a in taken)):
         where = "done" if task_id in state.done else "under way" if (
             task_id in state.in_progress or any(a.task == task_id for a in taken)) else "not in the pool"
         return v(ViolationKind.NOT_IN_POOL, f"task is {where}")
-    if (task_id, worker) in set(blocked):
+    if (task_id, worker) in _as_set(blocked):
         return v(ViolationKind.BLOCKED, f"{task_id} -> {worker} failed too often")
     task = product.task(task_id)
-    problem = ability_problem(worker, task, cell)
+    tab = tables(product)
+    i = product._index[task_id]
+    problem = tab.ability[worker][i] if tab is not None and worker in tab.ability else ability_problem(worker, task, cell)
     if problem is not None:
         return v(problem, _ABILITY_TEXT[problem])
     if product.has_alternatives:
         going = [*state.done, *state.in_progress, *(a.task for a in taken)]
-        clash = next((x for x in going if exclusive(task, product.task(x))), None)
-        if clash is not None:
-            state_of = "done" if clash in state.done else "under way"
-            return v(ViolationKind.ALTERNATIVE, f"alternative {clash} is {state_of} (002 Eq. 16)")
+        m = tab.mask(going) if tab is not None else None
+        # The tables say whether there is a clash; the scan below names the first one, as the text says.
+        if m is None or m & ~tab.product_mask or tab.exclusive[i] & m:
+            clash = next((x for x in going if exclusive(task, product.task(x))), None)
+            if clash is not None:
+                state_of = "done" if clash in state.done else "under way"
+                return v(ViolationKind.ALTERNATIVE, f"alternative {clash} is {state_of} (002 Eq. 16)")
     if not precedence_met(task, state.done):
         missing = [p for p in task.after if p not in state.done] or [" or ".join(task.after_any)]
         return v(ViolationKind.PRECEDENCE, "precedence: " + ", ".join(missing) + " not done (000 Eq. 7, 002 Eq. 9)")
-    if cell.finish_modules and not module_allows(
-            task, product, [*state.done, *state.in_progress, *(a.task for a in taken)]):
+    if cell.finish_modules and not _module_allows(tab, task, i, product, state, taken):
         return v(ViolationKind.MODULE, f"another module is unfinished; {task.module!r} must wait "
                                        "(000 Sec. V Case II)")
     if cell.mode == "sequential":
@@ -350,6 +550,19 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
         if other_busy or taken:
             return v(ViolationKind.SEQUENTIAL, "another worker is working in a sequential cell (000 Sec. II-3)")
     return None
+
+
+def _module_allows(tab: RuleTables | None, task: Task, i: int, product: Product, state: CellState,
+                   taken: Sequence[Assignment]) -> bool:
+    """:func:`planner.modules.module_allows` on the tasks done, under way and taken in this decision."""
+    going = (*state.done, *state.in_progress, *(a.task for a in taken))
+    if tab is None:
+        return module_allows(task, product, going)
+    return module_allows_mask(tab.module[i], tab.module_masks, tab.known_mask(going))
+
+
+def _as_set(pairs: Iterable[Any]) -> set | frozenset:
+    return pairs if isinstance(pairs, (set, frozenset)) else set(pairs)
 
 
 _ABILITY_TEXT = {
@@ -393,8 +606,15 @@ def startable(product: Product, state: CellState, worker: str, *,
     blocked pairings apply; whether the worker is free and the sequential rule are the caller's business.
     """
     taken_ids = {a.task for a in taken}
-    going = frozenset(state.in_progress) | taken_ids
-    blocked = set(state.blocked)
+    going = frozenset(state.in_progress) | taken_ids if taken_ids else state.in_progress
+    blocked = _as_set(state.blocked)
+    tab = tables(product)
+    if tab is not None and worker in tab.ability:
+        idx = tab.available(state.done, state.remaining, going)
+        if idx is not None:
+            able, tasks, ids = tab.ability[worker], product.tasks, tab.ids
+            return [tasks[i] for i in idx
+                    if able[i] is None and ids[i] not in taken_ids and (ids[i], worker) not in blocked]
     return [t for t in available(product, state.done, state.remaining, going)
             if t.id not in taken_ids and (t.id, worker) not in blocked and may_do(worker, t, product.cell)]
 
@@ -404,6 +624,17 @@ def nothing_left(product: Product, remaining: Iterable[str], done: Iterable[str]
     """No task left that may still be done: only AND/OR alternatives ruled out (002 Eq. 16), tasks a
     selective planner excluded (002: a plan need not do every task), tasks blocked after repeated failures,
     and what depends on those, remain."""
+    remaining, done, excluded, blocked_tasks = (_collection(x) for x in (remaining, done, excluded, blocked_tasks))
+    tab = tables(product)
+    left = tab.mask(remaining) if tab is not None else None
+    if left is not None and not left:
+        return True
+    d, ex, bl = (None, None, None) if left is None else (tab.mask(done), tab.mask(excluded), tab.mask(blocked_tasks))
+    if d is not None and ex is not None and bl is not None and not (tab.has_alternatives and d & ~tab.product_mask):
+        gone = ex | tab.unreachable(d)
+        if bl:
+            gone |= tab.close(bl, d)
+        return not left & ~gone
     left = set(remaining)
     if not left:
         return True
@@ -438,10 +669,12 @@ def draw_failure(task: Task, rng: np.random.Generator) -> tuple[bool, float]:
 
 
 __all__ = [
-    "DEFAULT_FAILURE_CAP", "RULE_KINDS", "UNSAFE_KINDS", "FailureCap", "Violation", "ViolationKind", "ability_problem", "admission", "admit",
+    "DEFAULT_FAILURE_CAP", "RULE_KINDS", "UNSAFE_KINDS", "FailureCap", "RuleTables", "Violation", "ViolationKind",
+    "ability_problem", "admission", "admit",
     "available", "available_now", "blocked_closure", "clear_of", "count_by_kind", "draw_failure", "exclusive",
     "human_may_do", "in_working_range", "may_do", "may_start", "nothing_left", "occupied", "precedence_met",
-    "robot_may_do", "safety_range", "separated", "separation_at_start", "separation_breaches", "startable", "unreachable",
+    "robot_may_do", "safety_range", "separated", "separation_at_start", "separation_breaches", "startable", "tables",
+    "unreachable",
 ]
 
 

@@ -56,6 +56,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -196,22 +197,49 @@ class Geometry:
         return Game(self.human, self.cobot, u_h, u_c, u_h_ng, ok, self.distance, self.exclusive)
 
     def solve(self, w_h: np.ndarray, w_c: np.ndarray, *, allow_idle: bool = True) -> tuple[int, int, float, float]:
-        """``stackelberg(self.game(...))`` without building the full U_h matrix: (i', j', U_h, U_c).
+        """``stackelberg(self.game(...))`` without building the utility matrices: (i', j', U_h, U_c).
 
-        The same arithmetic in the same order, so ties break identically.
+        The same arithmetic in the same order on the same doubles (Python floats and numpy's element-wise
+        ufuncs round alike), over the admissible cells only, so the result and its ties are bit for bit
+        those of :func:`stackelberg`; a round's game is a few dozen cells, too few for numpy to pay off.
+        The weights are finite (:func:`parse_weights`).
         """
-        ok = self.admissible if allow_idle else self.admissible_progress
-        u_c = w_c[0] * self.u_safety + (w_c[1] * self.c_eff + w_c[2] * self.c_state)[None, :]
-        resp = np.where(ok, u_c, -np.inf).argmax(axis=1)                   # step 1
-        rows = np.arange(len(resp))
-        has = ok[rows, resp]
-        if not has.any():
+        rows, c_eff, c_state = self._terms[0 if allow_idle else 1]
+        h0, h1, h2, h3 = (float(w) for w in w_h[:4])
+        c0, c1, c2 = (float(w) for w in w_c[:3])
+        col = [c1 * e + c2 * st for e, st in zip(c_eff, c_state, strict=True)]  # 001 Eq. (11), the action's terms
+        best_i = best_j = -1
+        best_h = best_c = -math.inf
+        for i, cols, us, pen, h_e, h_s in rows:
+            j = -1
+            u_c = -math.inf
+            for k in cols:                                                   # step 1: j'_i, ties to the lower j
+                u = c0 * us[k] + col[k]                                      # 001 Eq. (11)
+                if u > u_c:
+                    u_c, j = u, k
+            u_h = (h0 * us[j] + (h1 * h_e + h2 * h_s)) + h3 * pen[j]         # 001 Eq. (8)
+            if u_h > best_h:                                                 # step 2: i', ties to the lower i
+                best_i, best_j, best_h, best_c = i, j, u_h, u_c
+        if best_i < 0:
             raise RuntimeError("no admissible joint action")
-        u_lead = (w_h[0] * self.u_safety[rows, resp] + (w_h[1] * self.h_eff + w_h[2] * self.h_state)) \
-            + w_h[3] * self.penalty[rows, resp]
-        i = int(np.where(has, u_lead, -np.inf).argmax())                    # step 2
-        j = int(resp[i])
-        return i, j, float(u_lead[i]), float(u_c[i, j])
+        return best_i, best_j, best_h, best_c
+
+    @cached_property
+    def _terms(self) -> tuple[tuple[tuple, list[float], list[float]], ...]:
+        """For :meth:`solve`, with idle joint actions and without: the rows that have an admissible column, each
+        as (i, admissible columns, U_safety row, penalty row, h_eff, h_state), and the cobot's terms."""
+        us, pen = self.u_safety.tolist(), self.penalty.tolist()
+        h_eff, h_state = self.h_eff.tolist(), self.h_state.tolist()
+        c_eff, c_state = self.c_eff.tolist(), self.c_state.tolist()
+        out = []
+        for ok in (self.admissible, self.admissible_progress):
+            rows = []
+            for i, flags in enumerate(ok.tolist()):
+                cols = tuple(j for j, f in enumerate(flags) if f)
+                if cols:
+                    rows.append((i, cols, us[i], pen[i], h_eff[i], h_state[i]))
+            out.append((tuple(rows), c_eff, c_state))
+        return tuple(out)
 
 
 def build_geometry(

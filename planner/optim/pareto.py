@@ -8,6 +8,7 @@ sweep; for more, pymoo's indicator is used.
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,8 +43,11 @@ def grid_density(points: np.ndarray, divisions: int = 10,
     hi = f.max(axis=0) if hi is None else np.asarray(hi, dtype=float)
     width = np.where(hi - lo > 1e-12, (hi - lo) / divisions, 1.0)
     cell = np.minimum(np.floor((f - lo) / width), divisions - 1).astype(int)
-    _, inverse, counts = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
-    return counts[inverse.reshape(-1)]
+    # What np.unique(cell, axis=0, return_counts=True) counts, by a dict: an archive is a few dozen rows, where
+    # numpy's sort of structured rows costs more than the counting.
+    rows = [tuple(r) for r in cell.tolist()]
+    counts = Counter(rows)
+    return np.array([counts[r] for r in rows], dtype=np.intp)
 
 
 @dataclass
@@ -74,8 +78,9 @@ class Archive:
         allf = f if len(self) == 0 else np.vstack([self.f, f])
         mask = nondominated_mask(allf)
         allx, allf = allx[mask], allf[mask]
-        _, first = np.unique(np.round(allf, 12), axis=0, return_index=True)
-        first = np.sort(first)
+        # The first of each group of rows equal to 12 decimals, in order (np.unique's return_index, sorted).
+        seen: set[tuple[float, ...]] = set()
+        first = [i for i, r in enumerate(map(tuple, np.round(allf, 12).tolist())) if not (r in seen or seen.add(r))]
         allx, allf = allx[first], allf[first]
         while len(allf) > self.max_size:
             dens = grid_density(allf, self.divisions)

@@ -92,12 +92,19 @@ def choose_leader(front_x: np.ndarray, front_f: np.ndarray, f_i: np.ndarray, rng
     """001 Sec. 4.2.2: filtering strategy, then the least dense grid cell."""
     if len(front_f) == 0:
         return None
+    return _leader(front_x, front_f, grid_density(front_f, divisions), f_i, rng)
+
+
+def _leader(front_x: np.ndarray, front_f: np.ndarray, density: np.ndarray, f_i: np.ndarray,
+            rng: np.random.Generator) -> np.ndarray:
+    """:func:`choose_leader` on a non-empty front whose grid density is known (the swarm's archive is the same
+    front for every particle of an iteration)."""
     if np.all(np.isfinite(f_i)):
         dom = np.all(front_f <= f_i, axis=1) & np.any(front_f < f_i, axis=1)   # 001 Eq. (14)-(16)
     else:
         dom = np.ones(len(front_f), dtype=bool)
     cand = np.flatnonzero(dom) if np.any(dom) else np.arange(len(front_f))
-    dens = grid_density(front_f, divisions)[cand]
+    dens = density[cand]
     best = cand[dens == dens.min()]
     return front_x[int(best[int(rng.integers(len(best)))])]
 
@@ -143,8 +150,9 @@ def pso_pareto(
     for k in range(iterations):
         c = c_max - k * (c_max - c_min) / iterations                      # 001 Eq. (20)
         V_new = np.empty_like(V)
+        density = grid_density(archive.f, grid) if len(archive.f) else None
         for i in range(population):
-            g = choose_leader(archive.x, archive.f, F[i], rng, grid)
+            g = None if density is None else _leader(archive.x, archive.f, density, F[i], rng)
             p = choose_leader(personal[i].x, personal[i].f, F[i], rng, grid)
             g = X[i] if g is None else g
             p = X[i] if p is None else p
