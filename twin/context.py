@@ -28,7 +28,6 @@ from typing import Any
 
 from twin.errors import UserError
 
-
 _DEEP = "__deep_hook__"
 
 

@@ -75,8 +75,8 @@ from twin.components.round import PlannerRound
 from twin.components.safety import SafetyComponent
 from twin.components.screwdriver import EmulatorUnavailable, ScrewdriverLink, TwinError
 from twin.components.state import Active, RunState
-from twin.context import Context, ForkError, Snapshot
 from twin.config import TwinConfig  # noqa: F401 - re-exported: the twin's configuration
+from twin.context import Context, Snapshot
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig  # noqa: F401
 from twin.scenario import Scenario
@@ -147,6 +147,7 @@ class Twin:
         self.recorder = None
         # Human-on-the-loop (twin.live.Supervision): paces and pauses the loop, gates every decision.
         self.supervisor = None
+        self._port = None  # what the supervisor acts through (attach_supervisor)
         self.setup_s = 0.0
         self._estimate_s = 120.0
         self._executed = self._skips = 0  # macro steps run one by one, stretches skipped in one go
@@ -159,6 +160,7 @@ class Twin:
         self.keep_round_snapshot = False  # a snapshot before every round (the supervisor's what-if)
         self.round_snapshot: Snapshot | None = None
         self._context: Context | None = None  # built at the first snapshot
+        self.prefix: tuple = ()  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
         self.state = RunState.start(self.product, config.failure_cap)
         self.robot.safety = self.safety
         self.liveness = Liveness(self.state, self.human, self.robot, self.safety, timeout_s=config.watchdog_s,
@@ -191,6 +193,15 @@ class Twin:
     def sr_cell(self, value) -> None:
         self.safety.sr_cell = value
 
+    def attach_supervisor(self, supervisor):
+        """A human on the loop (twin.live.Supervision): its hooks ``tick``, ``gate`` and ``finish`` get the narrow
+        port (twin.components.port.SupervisorPort), which is returned, never the twin."""
+        from twin.components.port import SupervisorPort
+
+        self.supervisor = supervisor
+        self._port = SupervisorPort(self)
+        return self._port
+
     # -- the run's state (twin.context) ------------------------------------------------------
     def snapshot(self) -> Snapshot:
         """The whole run's state at the macro step the loop stands at (twin.context lists what it holds).
@@ -218,21 +229,25 @@ class Twin:
         self.pause_at_round = self.pause_at_step = None
 
     def fork(self, snap: Snapshot | None = None, *, out_dir: Path | None = None, sinks: list[Any] | None = None,
-             logging: bool = False, planner=None) -> Twin:
-        """A new twin of the same scenario and configuration, restored to ``snap`` (default: now). It records
-        to its own sinks (``out_dir`` with ``logging``, or ``sinks``), or to none; ``planner`` replaces the
-        planner (an object with the same state, e.g. the base of a planner that looks ahead)."""
-        from dataclasses import replace
-
+             config: TwinConfig | None = None, planner=None, prefix: tuple = (), run_id: str | None = None) -> Twin:
+        """A new twin of the same scenario, restored to ``snap`` (default: now). It records to its own sinks
+        (files in ``out_dir``, or ``sinks``), or to none; ``prefix`` (a MemorySink's mark) is what its sinks
+        hear first, so its files hold the whole timeline. ``config`` must describe the same run (a fork may
+        change only what is recorded); ``planner`` replaces the planner with an object whose state fits the
+        snapshot (the base of a planner that looks ahead)."""
         snap = self.snapshot() if snap is None else snap
-        cfg = replace(self.cfg, logging=logging and out_dir is not None)
         components = {"predictor": self.predictor}
         if planner is not None:
             components["planner"] = planner
-        branch = Twin(self.scenario, cfg, out_dir, run_id=f"{self.run_id}-fork", components=components,
-                      sinks=sinks)
+        branch = Twin(self.scenario, config or self.cfg, out_dir, run_id=run_id or f"{self.run_id}-fork",
+                      components=components, sinks=sinks)
+        branch.prefix = tuple(prefix)
         branch.restore(snap)
         return branch
+
+    def close(self) -> None:
+        """Release the FMU and the buses of a twin that will not run to its end (a branch rolled forward)."""
+        self._release()
 
     # -- wiring -------------------------------------------------------------------------
     def _wire(self):
@@ -444,7 +459,7 @@ class Twin:
         if self.pause_at_step is not None and n >= self.pause_at_step:
             self.pause_at_step = None
             return PAUSED  # before anything of step n: resuming runs this turn from its start
-        held = self.supervisor is not None and self.supervisor.tick(self, t)
+        held = self.supervisor is not None and self.supervisor.tick(self._port, t)
         if s.vetoed and t >= min(s.vetoed.values()) + VETO_HOLD_S - 1e-9:
             s.vetoed.clear()  # ask again: the hand may have moved on
             s.need_round = True
@@ -624,7 +639,7 @@ class Twin:
         and the planner hears the veto through ``observe``, as a failure of that worker."""
         if self.supervisor is None or not assignments:
             return assignments, []
-        go, vetoed = self.supervisor.gate(self, assignments, state, t)
+        go, vetoed = self.supervisor.gate(self._port, assignments, state, t)
         for a in vetoed:
             self.state.failures.append(Failure(a.task, a.worker, "vetoed by the supervisor", t))  # type: ignore[arg-type]
             self.planner.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))  # type: ignore[arg-type]
@@ -727,6 +742,7 @@ class Twin:
             if self._extra_sinks:  # injected sinks hear the run even without files of our own
                 self.recorder = self.recording.recorder = Recorder(list(self._extra_sinks))
                 self.recorder.start(self.metadata())
+                self._replay_prefix()
             return
         from twin import body as bodymod
         from twin.cell.description import URDF
@@ -742,6 +758,14 @@ class Twin:
             self.recorder.sinks.append(make_sink(name, self.out_dir, ctx))
         self.can_log = self.link.open_log(self.out_dir / "can.log")
         self.recorder.start(self.metadata())
+        self._replay_prefix()
+
+    def _replay_prefix(self) -> None:
+        """A fork's sinks first hear what the run it was forked from recorded up to the fork (twin.whatif)."""
+        if self.prefix:
+            from twin.recorder.memory import replay
+
+            replay(self.prefix, self.recorder)
 
     # Room kept in summary.json from the start, so a disk that fills up still gets a summary marked incomplete.
     SUMMARY_RESERVE = 64 * 1024
@@ -843,7 +867,7 @@ class Twin:
                    "deadlock": self.liveness.deadlock,
                    "work": self.work(),
                    **(self.planner.summary_extra() if hasattr(self.planner, "summary_extra") else {}),
-                   **(self.supervisor.finish(self) if self.supervisor is not None else {})},
+                   **(self.supervisor.finish(self._port) if self.supervisor is not None else {})},
         )
         from twin.runfolder import is_disk_full
 

@@ -154,17 +154,16 @@ class Supervision:
         return cmd.reply
 
     def parameters(self) -> dict[str, float]:
-        twin = self._twin
-        if twin is None:
+        port = self._twin
+        if port is None:
             return {}
-        c = twin.monitor.config
-        return {"T_r": c.t_react, "T_s": c.t_stop, "C": c.intrusion, "Z": c.uncertainty,
-                "SR1": twin.sr_cell.sr1, "SR2": twin.sr_cell.sr2}
+        return {name: port.parameter(spec.field) for name, spec in PARAMS.items()}
 
     # -- wiring ---------------------------------------------------------------------------
     def attach(self, twin) -> None:
-        twin.supervisor = self
-        self._twin = twin
+        """Supervise ``twin``: it calls this object's hooks with its narrow port (twin.components.port), the
+        only handle this object keeps of it."""
+        self._twin = twin.attach_supervisor(self)
 
     # -- the orchestrator's hooks -----------------------------------------------------------
     def tick(self, twin, t: float) -> bool:
@@ -175,9 +174,8 @@ class Supervision:
             self._wall_start = self._wall0
             self._tap(twin)
         self._drain(twin, t)
-        if self.paused and getattr(twin, "watchdog", None) is not None:
-            # Standing still is what a pause asks for: not a stall for the liveness watchdog (twin.watchdog).
-            twin.watchdog.reset(t, twin.hand, tuple(float(x) for x in twin.cell.tcp_position()))
+        if self.paused:
+            twin.hold_still(t)  # standing still is what a pause asks for: not a stall for the liveness watchdog
         if self.paused and self.pause_until is not None and t >= self.pause_until - 1e-9:
             self._resume(twin, t, self.pause_by, "after the pause's simulated duration")
         # Unpaced (speed 0) runs as fast as it can, but a pause then runs on the wall clock: it would race
@@ -249,8 +247,7 @@ class Supervision:
             except queue.Empty:
                 break
             cmd.reply.set_result({"ok": False, "detail": "the run has ended"})
-        if twin.recorder is not None:
-            twin.recorder.metadata("supervisor_wall_clock", {"actions": json.dumps(self.wall)})
+        twin.metadata("supervisor_wall_clock", {"actions": json.dumps(self.wall)})
         by_origin: Counter[str] = Counter()
         for (_addr, origin), n in self.by_client.items():
             by_origin[origin] += n["accepted"]
@@ -398,11 +395,7 @@ class Supervision:
 
     def _set_param(self, twin, pname: str, value: float) -> None:
         field_ = PARAMS[pname].field
-        m = twin.monitor
-        if field_ in ("sr1", "sr2"):
-            twin.sr_cell = replace(twin.sr_cell, **{field_: value})  # which range applies: planner.rules
-        else:
-            m.config = replace(m.config, **{field_: value})
+        twin.set_parameter(field_, value)  # which safety range applies stays the rule book's (planner.rules)
 
     def _prompt(self, twin, t: float, left_s: float) -> None:
         """Live-only: the decision waiting for a verdict, with what a supervisor needs to judge it."""
@@ -442,16 +435,10 @@ class Supervision:
                                 accepted=bool(accepted), detail=str(detail), round=round,
                                 task=None if task is None else str(task), worker=worker, value=value,
                                 address=who.address, origin=who.origin)
-        twin._emit(t, rec)
+        twin.emit(t, rec)
         return {"ok": bool(accepted), "detail": str(detail), "seq": self.seq, "t_s": t, "action": action}
 
     def _tap(self, twin) -> None:
         """Mirror every MCAP message to the live server (the same topics, schemas and bytes)."""
-        server = self.server
-        if server is None or twin.recorder is None:
-            return
-        from twin.recorder.mcap_sink import McapSink
-
-        for sink in twin.recorder.sinks:
-            if isinstance(sink, McapSink):
-                sink.tap = server.mirror
+        if self.server is not None:
+            twin.tap(self.server.mirror)
