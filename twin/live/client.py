@@ -1,4 +1,9 @@
-"""A small client of the Foxglove WebSocket protocol (``foxglove.websocket.v1``; foxglove-sdk servers also speak it as ``foxglove.sdk.v1``).
+"""A small client of the Foxglove WebSocket protocol.
+
+It offers the subprotocols ``foxglove.sdk.v1`` and the classic ``foxglove.websocket.v1`` (so far the same
+messages under the older name). A foxglove-sdk server, the twin's among them, speaks only ``foxglove.sdk.v1``:
+it picks that one, and refuses a client that offers only ``foxglove.websocket.v1`` with HTTP 400 (the older
+servers built on foxglove's ws-protocol libraries take the classic name).
 
 What a person's Foxglove or Lichtblick does, in Python: read the server's
 channels and services, subscribe to topics, call services, publish on a
