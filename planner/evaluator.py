@@ -144,16 +144,21 @@ def evaluate(
     n_round = 0
     sequential = cell.mode == "sequential"
     clock = time.perf_counter
+    # A worker's state and the failure record change only when a task starts or ends: the frozen values of
+    # one round are reused in the next until then.
+    worker_state: dict[str, WorkerState | None] = {"human": None, "robot": None}
+    failed_so_far: tuple[tuple[Failure, ...], frozenset[tuple[str, str]]] = ((), frozenset())
 
     def settled() -> bool:
         return rules.nothing_left(product, remaining, done, excluded=excluded_tasks(planner), blocked_tasks=cap.tasks)
 
     def finish(worker: str) -> None:
-        nonlocal last_human_task
+        nonlocal last_human_task, failed_so_far
         seg = current[worker]
         if seg is None:
             return
         current[worker] = None
+        worker_state[worker] = None
         if seg.outcome == "done":
             done.add(seg.task)
             planner.observe(TaskDone(seg.task, worker, seg.t2))  # type: ignore[arg-type]
@@ -166,6 +171,7 @@ def evaluate(
             if pair_blocked:
                 planner.observe(TaskBlocked(seg.task, None if task_blocked else worker,  # type: ignore[arg-type]
                                             seg.t2, cap.cap, seg.outcome))
+            failed_so_far = (tuple(failures_seen), frozenset(cap.pairs))
         if worker == "human":
             last_human_task = seg.task
 
@@ -179,33 +185,32 @@ def evaluate(
             break
         if not remaining:
             if busy:
-                t = min(free_at[w] for w in busy)
+                t = min([free_at[w] for w in busy])
                 continue
             break
         if busy and (len(busy) == 2 or sequential):  # nobody free, or one free in a sequential cell
-            t = min(free_at[w] for w in busy)
+            t = min([free_at[w] for w in busy])
             continue
         n_round += 1
         if n_round > max_rounds:
             end_reason = "deadlock"  # no progress after max_rounds rounds
             break
         hs, rs = current["human"], current["robot"]
-        workers = {
-            "human": WorkerState(hs is not None, pos["human"] if hs is None else hs.p1, None if hs is None else hs.task,
-                                 free_at["human"]),
-            "robot": WorkerState(rs is not None, pos["robot"] if rs is None else rs.p1, None if rs is None else rs.task,
-                                 free_at["robot"]),
-        }
+        wh = worker_state["human"] or WorkerState(
+            hs is not None, pos["human"] if hs is None else hs.p1, None if hs is None else hs.task, free_at["human"])
+        wr = worker_state["robot"] or WorkerState(
+            rs is not None, pos["robot"] if rs is None else rs.p1, None if rs is None else rs.task, free_at["robot"])
+        worker_state["human"], worker_state["robot"] = wh, wr
         state = CellState(
             t=t,
             done=frozenset(done),
             remaining=tuple(remaining),
-            workers=workers,
-            failures=tuple(failures_seen),
+            workers={"human": wh, "robot": wr},
+            failures=failed_so_far[0],
             round=n_round,
             last_human_task=last_human_task,
-            in_progress=tuple(current[w].task for w in busy),  # type: ignore[union-attr]
-            blocked=frozenset(cap.pairs),
+            in_progress=(() if hs is None else (hs.task,)) + (() if rs is None else (rs.task,)),
+            blocked=failed_so_far[1],
         )
         if record_latency:
             t_wall = clock()
@@ -241,13 +246,14 @@ def evaluate(
             seg = Segment(task.id, w, t, t1, t1 + work, start, task.position, outcome)
             segments.append(seg)
             current[w] = seg
+            worker_state[w] = None
             free_at[w] = seg.t2
             pos[w] = task.position
         if not dispatched:
             if not busy:
                 end_reason = "deadlock"  # the planner assigned nothing while the cell is idle
                 break
-            t = min(free_at[w] for w in busy)
+            t = min([free_at[w] for w in busy])
 
     makespan = max((s.t2 for s in segments), default=0.0)
     s_index, min_sep = _safety(product, segments, makespan, dt)
@@ -295,7 +301,26 @@ def _track(segments: list[Segment], worker: str, start: Vec3, grid: np.ndarray) 
     return [np.interp(grid, ts_a, ps_a[:, k]) for k in range(3)]
 
 
+# 001 Eq. (12) is a pure function of the product and the timeline, and a weight search meets the same timeline
+# again and again (PSO-Pareto on cover16: a third of its episodes are new), so it is memoised on both. The entry
+# holds the product, so its id is not reused while the entry lives.
+SAFETY_MEMO_SIZE = 2048
+_SAFETY_MEMO: dict[tuple, tuple[Product, float, float]] = {}
+
+
 def _safety(product: Product, segments: list[Segment], makespan: float, dt: float) -> tuple[float, float]:
+    key = (id(product), makespan, dt, *[(s.task, s.worker, s.t0, s.t1, s.t2, s.p0, s.p1) for s in segments])
+    hit = _SAFETY_MEMO.get(key)
+    if hit is not None and hit[0] is product:
+        return hit[1], hit[2]
+    s_index, min_sep = _safety_of(product, segments, makespan, dt)
+    if len(_SAFETY_MEMO) >= SAFETY_MEMO_SIZE:
+        _SAFETY_MEMO.clear()
+    _SAFETY_MEMO[key] = (product, s_index, min_sep)
+    return s_index, min_sep
+
+
+def _safety_of(product: Product, segments: list[Segment], makespan: float, dt: float) -> tuple[float, float]:
     if makespan <= 0:
         return 0.0, math.inf
     cell = product.cell

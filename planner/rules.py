@@ -469,7 +469,8 @@ def separation_breaches(product: Product, spans: Iterable[tuple[str, str, float,
         th = product.task(h_task)
         sr = safety_range(cell, th)
         for r_task, _, r0, r1 in rs:
-            if min(h1, r1) > max(h0, r0) + 1e-9:
+            # min(h1, r1) > max(h0, r0) + 1e-9: the spans overlap (written out, it is the inner loop of a run)
+            if (r1 if r1 < h1 else h1) > (r0 if r0 > h0 else h0) + 1e-9:
                 tr = product.task(r_task)
                 if not separated(cell, th, "human", tr, "robot"):
                     d = math.dist(th.position, tr.position)
@@ -512,7 +513,8 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
     def v(kind: ViolationKind, detail: str) -> Violation:
         return Violation(kind, t, task_id, worker, detail)
 
-    if task_id not in product._index:
+    i = product._index.get(task_id)
+    if i is None:
         return v(ViolationKind.NOT_IN_POOL, f"unknown task {task_id!r}")
     if worker not in state.workers:
         return v(ViolationKind.WORKER_BUSY, f"unknown worker {worker!r}")
@@ -524,9 +526,8 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
         return v(ViolationKind.NOT_IN_POOL, f"task is {where}")
     if (task_id, worker) in _as_set(blocked):
         return v(ViolationKind.BLOCKED, f"{task_id} -> {worker} failed too often")
-    task = product.task(task_id)
+    task = product.tasks[i]
     tab = tables(product)
-    i = product._index[task_id]
     problem = tab.ability[worker][i] if tab is not None and worker in tab.ability else ability_problem(worker, task, cell)
     if problem is not None:
         return v(problem, _ABILITY_TEXT[problem])
@@ -539,7 +540,7 @@ def admission(product: Product, state: CellState, worker: str, task_id: str, *,
             if clash is not None:
                 state_of = "done" if clash in state.done else "under way"
                 return v(ViolationKind.ALTERNATIVE, f"alternative {clash} is {state_of} (002 Eq. 16)")
-    if not precedence_met(task, state.done):
+    if (tab is None or tab.after[i] or tab.after_any[i]) and not precedence_met(task, state.done):
         missing = [p for p in task.after if p not in state.done] or [" or ".join(task.after_any)]
         return v(ViolationKind.PRECEDENCE, "precedence: " + ", ".join(missing) + " not done (000 Eq. 7, 002 Eq. 9)")
     if cell.finish_modules and not _module_allows(tab, task, i, product, state, taken):
@@ -580,7 +581,7 @@ def admit(product: Product, state: CellState, assignments: Iterable[Assignment],
     The evaluator and the twin both call this, so a decision is cut the same way in both engines (a
     second assignment in a sequential cell is a ``sequential`` violation in each).
     """
-    blocked = set(blocked)
+    blocked = _as_set(blocked)
     ok: list[Assignment] = []
     bad: list[Violation] = []
     for a in assignments:
@@ -624,17 +625,21 @@ def nothing_left(product: Product, remaining: Iterable[str], done: Iterable[str]
     """No task left that may still be done: only AND/OR alternatives ruled out (002 Eq. 16), tasks a
     selective planner excluded (002: a plan need not do every task), tasks blocked after repeated failures,
     and what depends on those, remain."""
-    remaining, done, excluded, blocked_tasks = (_collection(x) for x in (remaining, done, excluded, blocked_tasks))
-    tab = tables(product)
-    left = tab.mask(remaining) if tab is not None else None
-    if left is not None and not left:
+    remaining, done = _collection(remaining), _collection(done)
+    excluded, blocked_tasks = _collection(excluded), _collection(blocked_tasks)
+    if not remaining:
         return True
-    d, ex, bl = (None, None, None) if left is None else (tab.mask(done), tab.mask(excluded), tab.mask(blocked_tasks))
-    if d is not None and ex is not None and bl is not None and not (tab.has_alternatives and d & ~tab.product_mask):
-        gone = ex | tab.unreachable(d)
-        if bl:
-            gone |= tab.close(bl, d)
-        return not left & ~gone
+    if not (product.has_alternatives or excluded or blocked_tasks):
+        return False  # nothing is ruled out, and a task is left
+    tab = tables(product)
+    if tab is not None:
+        left, d, ex, bl = tab.mask(remaining), tab.mask(done), tab.mask(excluded), tab.mask(blocked_tasks)
+        if left is not None and d is not None and ex is not None and bl is not None \
+                and not (tab.has_alternatives and d & ~tab.product_mask):
+            gone = ex | tab.unreachable(d)
+            if bl:
+                gone |= tab.close(bl, d)
+            return not left & ~gone
     left = set(remaining)
     if not left:
         return True

@@ -151,7 +151,8 @@ def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
         if not numbers or len(v) != n:
             raise ValueError(f"weights.{name}: expected {n} non-negative numbers, got {v!r}")
         w = np.asarray(v, dtype=float)
-        if not np.all(np.isfinite(w)) or np.any(w < -1e-9):
+        vals = w.tolist()  # plain floats: two comparisons per weight cost less than numpy's reductions
+        if not all(math.isfinite(x) for x in vals) or any(x < -1e-9 for x in vals):
             raise ValueError(f"weights.{name}: expected {n} non-negative numbers, got {v!r}")
         if abs(w.sum() - 1.0) > 1e-6:
             raise ValueError(f"weights.{name}: must sum to 1 (001 Eq. 8/11), got {w.sum():.6f}")
@@ -205,9 +206,9 @@ class Geometry:
         The weights are finite (:func:`parse_weights`).
         """
         rows, c_eff, c_state = self._terms[0 if allow_idle else 1]
-        h0, h1, h2, h3 = (float(w) for w in w_h[:4])
-        c0, c1, c2 = (float(w) for w in w_c[:3])
-        col = [c1 * e + c2 * st for e, st in zip(c_eff, c_state, strict=True)]  # 001 Eq. (11), the action's terms
+        h0, h1, h2, h3 = _floats(w_h, 4)
+        c0, c1, c2 = _floats(w_c, 3)
+        col = [c1 * e + c2 * st for e, st in zip(c_eff, c_state)]  # noqa: B905 - one per action; 001 Eq. (11)
         best_i = best_j = -1
         best_h = best_c = -math.inf
         for i, cols, us, pen, h_e, h_s in rows:
@@ -216,7 +217,8 @@ class Geometry:
             for k in cols:                                                   # step 1: j'_i, ties to the lower j
                 u = c0 * us[k] + col[k]                                      # 001 Eq. (11)
                 if u > u_c:
-                    u_c, j = u, k
+                    u_c = u
+                    j = k
             u_h = (h0 * us[j] + (h1 * h_e + h2 * h_s)) + h3 * pen[j]         # 001 Eq. (8)
             if u_h > best_h:                                                 # step 2: i', ties to the lower i
                 best_i, best_j, best_h, best_c = i, j, u_h, u_c
@@ -240,6 +242,11 @@ class Geometry:
                     rows.append((i, cols, us[i], pen[i], h_eff[i], h_state[i]))
             out.append((tuple(rows), c_eff, c_state))
         return tuple(out)
+
+
+def _floats(w: Sequence[float] | np.ndarray, n: int) -> list[float]:
+    """The first ``n`` weights as Python floats (the same doubles)."""
+    return w.tolist()[:n] if isinstance(w, np.ndarray) else [float(x) for x in w[:n]]
 
 
 def build_geometry(
@@ -385,8 +392,13 @@ class StackelbergPlanner(PlannerBase):
             self._cache_product = product  # keeps id(product) from being reused while cached
         self.rep_radius = rep_radius
         cell = product.cell
-        self._cobot_ok = {t.id: rules.may_do("robot", t, cell) for t in product.tasks}
-        self._human_ok = {t.id: rules.may_do("human", t, cell) for t in product.tasks}
+        tab = rules.tables(product)
+        if tab is not None:  # the rule book's ability table: may_do per task, computed once per product
+            self._cobot_ok = {tid: p is None for tid, p in zip(tab.ids, tab.ability["robot"], strict=True)}
+            self._human_ok = {tid: p is None for tid, p in zip(tab.ids, tab.ability["human"], strict=True)}
+        else:
+            self._cobot_ok = {t.id: rules.may_do("robot", t, cell) for t in product.tasks}
+            self._human_ok = {t.id: rules.may_do("human", t, cell) for t in product.tasks}
         nobody = [t.id for t in product.tasks if not self._cobot_ok[t.id] and not self._human_ok[t.id]]
         if nobody:
             raise NotApplicable(f"tasks {', '.join(nobody)} are hazardous for the human and outside the "
