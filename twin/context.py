@@ -172,19 +172,47 @@ def _load_mujoco(cell, saved) -> None:
 def _save_motion(motion) -> tuple:
     cin = motion._clock_in
     return (tuple(cin.current_position), tuple(cin.current_velocity), tuple(cin.current_acceleration),
-            tuple(cin.target_velocity))
+            tuple(cin.target_velocity), motion._clock_out.time)
 
 
 def _load_motion(motion, saved) -> None:
-    from ruckig import Ruckig
+    from ruckig import InputParameter, OutputParameter, Ruckig
 
     cin = motion._clock_in
-    pos, vel, acc, target = saved
+    pos, vel, acc, target, time = saved
     cin.current_position, cin.current_velocity = list(pos), list(vel)
     cin.current_acceleration, cin.target_velocity = list(acc), list(target)
-    # Ruckig keeps the last input it planned from and skips planning when the next is equal: a fresh
-    # generator plans from the restored input, as the source run's did after its last tick.
-    motion._clock = Ruckig(1, motion.dt)
+    # Ruckig plans again only when its input changed, else it follows its last plan: a fresh generator is
+    # given the source's last plan (its input, JointMotion._clock_calc) and the time along it.
+    clock, out = Ruckig(1, motion.dt), OutputParameter(1)
+    if motion._clock_calc is not None:
+        p0, v0, a0, t0 = motion._clock_calc
+        inp = InputParameter(1)
+        inp.control_interface = cin.control_interface
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = cin.max_velocity, cin.max_acceleration, cin.max_jerk
+        inp.target_acceleration = cin.target_acceleration
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [p0], [v0], [a0]
+        inp.target_velocity = [t0]
+        clock.update(inp, out)  # the same plan as the source's
+        # Ruckig keeps the state it last gave as its input-to-compare; one more cycle along the plan, ending at
+        # the source's time exactly, leaves it where the source's stands (t0 + dt == time, to the last bit).
+        out.pass_to_input(inp)
+        out.time = _time_before(time, motion.dt)
+        clock.update(inp, out)
+    motion._clock, motion._clock_out = clock, out
+
+
+def _time_before(time: float, dt: float) -> float:
+    """A ``t0`` with ``t0 + dt == time`` in floating point (the source reached ``time`` by such a sum)."""
+    import math
+
+    t0 = time - dt
+    for _ in range(64):
+        s = t0 + dt
+        if s == time:
+            return t0
+        t0 = math.nextafter(t0, -math.inf if s > time else math.inf)
+    return time - dt
 
 
 def _save_bus(bus) -> list:
@@ -273,7 +301,7 @@ def twin_context(twin) -> Context:
     # A plan writes a fresh Trajectory (JointMotion.plan), so the snapshot may share the one in force.
     mo = ex.motion
     ctx.add("motion", mo, Part(refs=("_traj", "_traj1"), keys=("_spline", "_duration", "_q_goal", "_q_start", "_planned",
-                                     "_s", "_last", "_speed_of", "_speed"), save=_save_motion, load=_load_motion))
+                                     "_s", "_last", "_speed_of", "_speed", "_clock_calc"), save=_save_motion, load=_load_motion))
     # The CAN link: both nodes' state and the frames on the wire between two exchanges.
     link = twin.link
     ctx.add("link", link, Part(keys=("exchanges", "tx_seen")))

@@ -51,7 +51,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -160,7 +160,8 @@ class Twin:
         self.keep_round_snapshot = False  # a snapshot before every round (the supervisor's what-if)
         self.round_snapshot: Snapshot | None = None
         self._context: Context | None = None  # built at the first snapshot
-        self.prefix: tuple = ()  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
+        self.prefix: tuple = ()
+        self._branch: Twin | None = None  # the reused branch twin of this run's what-ifs (branch_twin)  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
         self.state = RunState.start(self.product, config.failure_cap)
         self.robot.safety = self.safety
         self.liveness = Liveness(self.state, self.human, self.robot, self.safety, timeout_s=config.watchdog_s,
@@ -244,6 +245,49 @@ class Twin:
         branch.prefix = tuple(prefix)
         branch.restore(snap)
         return branch
+
+    def branch_twin(self, snap: Snapshot) -> Twin:
+        """One branch twin, built at the first what-if of this run and restored for every later one
+        (twin.whatif.branch_kpis): recording off, the planner's base where it looks ahead."""
+        if self._branch is None:
+            base = getattr(self.planner, "branch_planner", None)
+            planner = base() if callable(base) else None
+            cfg = replace(self.cfg, logging=False, realtime=False)
+            if planner is not None:
+                cfg = replace(cfg, planner=planner.id, planner_config=self.planner.branch_config())
+            self._branch = self.fork(snap, config=cfg, planner=planner, run_id=f"{self.run_id}-branch")
+        return self._branch
+
+    def use_planner(self, planner_id: str, params: dict[str, Any]) -> None:
+        """Decide from now on with another planner (a what-if's branch): it is reset on the product and hears
+        the outcomes so far, as it would have, in their order."""
+        p = make_planner(planner_id)
+        pcfg = {"seed": self.cfg.seed, "predictor": self.cfg.predictor, **params}
+        if self.predictor is not None:
+            pcfg["predictor_instance"] = self.predictor
+        p.reset(self.product, pcfg)
+        for a in self.metrics.assignments:
+            if a["outcome"] == "done":
+                p.observe(PlannerTaskDone(a["task"], a["worker"], a["end_s"]))
+            else:
+                p.observe(PlannerTaskFailed(a["task"], a["worker"], a["end_s"], a.get("reason", "failed")))
+        self.planner = self.rounds.planner = p
+        self.rounds.planner_id = planner_id
+        self._context = None  # the planner part is another object now
+
+    def remaining_estimate(self) -> float:
+        """A kinematic estimate of the time the tasks not yet done still need (s): each at its faster able
+        worker, shared by the two workers of a parallel cell. The horizon of a cut-short branch adds it, so
+        branches cut at the same horizon compare on the work they leave."""
+        from planner.rules import may_do
+
+        cell = self.product.cell
+        left = 0.0
+        for tid in self.state.remaining:
+            task = self.product.task(tid)
+            times = [t for w, t in (("human", task.human_time), ("robot", task.robot_time)) if may_do(w, task, cell)]
+            left += min(times) if times else 0.0
+        return left / (2.0 if cell.mode == "parallel" else 1.0)
 
     def close(self) -> None:
         """Release the FMU and the buses of a twin that will not run to its end (a branch rolled forward)."""
@@ -591,7 +635,8 @@ class Twin:
         return status
 
     # -- rounds ------------------------------------------------------------------------
-    def _state(self, t: float) -> CellState:
+    def cell_state(self, t: float) -> CellState:
+        """What a planner sees at ``t``: tasks, workers, failures, the pairings out of the rounds."""
         s = self.state
         tcp = tuple(float(x) for x in self.robot.tcp())
         workers = {}
@@ -608,7 +653,7 @@ class Twin:
     def _round(self, t: float) -> None:
         s = self.state
         s.round += 1
-        state = self._state(t)
+        state = self.cell_state(t)
         free = state.free_workers()
         self._emit(t, ev.RoundStarted(s.round, list(state.remaining), sorted(s.done), free,
                                       list(state.workers["human"].position), list(state.workers["robot"].position),
@@ -807,6 +852,7 @@ class Twin:
             "scenario": {"name": self.scenario.name, "file": self.scenario.path.name,
                          "sha256": _content_hash(self.scenario),
                          "toml": json.dumps(self.scenario.raw, sort_keys=True),
+                         **_source(self.scenario),
                          "cell": json.dumps(asdict(self.product.cell), sort_keys=True)},
             "config": {"run_id": self.run_id, **{k: json.dumps(v, sort_keys=True) for k, v in cfg.items()}},
             # The body as capsules between /tf frames: enough for any tool to rebuild it and recompute distances.
@@ -901,11 +947,21 @@ class Twin:
                     summary["incomplete"] = True
             self.link.close()
             self.human.terminate()
+            if self._branch is not None:
+                self._branch.close()
             if self.out_dir is not None:
                 self._write_summary(summary)
         self._summary = summary
         return summary
 
+
+
+def _source(scenario: Scenario) -> dict[str, str]:
+    """The scenario file's text, so a what-if can rebuild the run and check it against the hash."""
+    try:
+        return {"source": Path(scenario.path).read_text()}
+    except (OSError, UnicodeDecodeError):
+        return {}
 
 
 def _content_hash(scenario: Scenario) -> str:

@@ -163,6 +163,7 @@ class JointMotion:
         self._clock = Ruckig(1, dt)
         self._clock_in = InputParameter(1)
         self._clock_out = OutputParameter(1)
+        self._clock_calc: tuple[float, float, float, float] | None = None  # the input of the clock's last plan
         self._clock_in.control_interface = ControlInterface.Velocity
         self._clock_in.current_position = [0.0]
         self._clock_in.current_velocity = [1.0]
@@ -338,6 +339,11 @@ class JointMotion:
             return s, target, 0.0
         cin.target_velocity = [target]
         self._clock.update(cin, self._clock_out)
+        if self._clock_out.new_calculation:
+            # Ruckig plans again only when its input changed; between two plans it follows the last one, so a
+            # restored clock re-plans from this input (twin.context) to go on exactly as this one does.
+            self._clock_calc = (cin.current_position[0], cin.current_velocity[0], cin.current_acceleration[0],
+                                target)
         self._clock_out.pass_to_input(cin)
         out = self._clock_out
         return out.new_position[0], min(max(out.new_velocity[0], 0.0), 1.0), out.new_acceleration[0]

@@ -51,6 +51,10 @@ class MemorySink:
         """The calls so far (records are never changed after they are written: kept by reference)."""
         return tuple(self.calls)
 
+    def rewind(self, mark: tuple[Call, ...]) -> None:
+        """Back to ``mark``: a run restored in place to where the mark was taken records on from there."""
+        del self.calls[len(mark):]
+
     def events(self) -> list[tuple[float, Record]]:
         return [args for name, args in self.calls if name == "event"]  # type: ignore[misc]
 

@@ -32,7 +32,7 @@ STATE_COLOURS = {"pending": "#333333", "active": "#1e64ff", "done": "#bdbdbd", "
 DPI = 110
 
 
-def _save(fig, path: Path) -> Path:
+def save(fig, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI, bbox_inches="tight")
     plt.close(fig)
@@ -60,6 +60,18 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
         breaches: times the separation was breached, red dotted lines.
     """
     fig, ax = plt.subplots(figsize=(11, 2.9))
+    draw_gantt(ax, bars, rounds, stops, end_s, interventions=interventions, pauses=pauses, breaches=breaches)
+    if title:
+        ax.set_title(title, fontsize=10)
+    return save(fig, path)
+
+
+def draw_gantt(ax, bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
+               stops: Sequence[tuple[float, float]], end_s: float, *, interventions: Sequence[dict[str, Any]] = (),
+               pauses: Sequence[tuple[float, float]] = (), breaches: Sequence[float] = (), legend: bool = True,
+               marks: Sequence[tuple[float, str, str]] = ()) -> None:
+    """:func:`gantt` into ``ax`` (one of several charts in a figure); ``marks`` are labelled vertical lines
+    ``(t_s, label, colour)`` (a what-if's fork and first divergence)."""
     rows = {"robot": 0, "human": 1}
     for s0, s1 in stops:
         ax.axvspan(s0, s1, color=STOP_COLOUR, alpha=0.35, lw=0, zorder=0)
@@ -117,11 +129,12 @@ def gantt(bars: Sequence[dict[str, Any]], rounds: Sequence[dict[str, Any]],
                     for a, (m, c) in SUPERVISOR_MARKS.items() if any(i["action"] == a for i in interventions)]
         if pauses:
             handles.append(Patch(color=PAUSE_COLOUR, alpha=0.25, label="supervisor pause"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=min(7, len(handles)),
-              fontsize=8, frameon=False)
-    if title:
-        ax.set_title(title, fontsize=10)
-    return _save(fig, path)
+    for t, label, colour in marks:
+        ax.axvline(t, color=colour, ls="-.", lw=1.3, zorder=4)
+        handles.append(plt.Line2D([], [], color=colour, ls="-.", lw=1.3, label=label))
+    if legend:
+        ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.32), ncol=min(7, len(handles)),
+                  fontsize=8, frameon=False)
 
 
 def distances(log: RunLog, stops: Sequence[tuple[float, float]], path: Path) -> Path:
@@ -164,7 +177,7 @@ def distances(log: RunLog, stops: Sequence[tuple[float, float]], path: Path) -> 
     ax2.set_ylim(-0.05, 1.05)
     ax2.set_xlabel("simulated time [s]")
     ax2.grid(alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def separation_by_part(log: RunLog, stops: Sequence[tuple[float, float]], path: Path) -> Path:
@@ -197,7 +210,7 @@ def separation_by_part(log: RunLog, stops: Sequence[tuple[float, float]], path: 
     if names:
         ax.legend(loc="upper right", fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _nearest(samples: Sequence[TfSample] | Sequence[SceneSample], t: float):
@@ -270,7 +283,7 @@ def top_view(log: RunLog, snapshots: Sequence[dict[str, Any]], task_ids: Sequenc
     fig.suptitle("top view (x right, y up, metres); tasks: black pending, blue active, grey done, red failed",
                  fontsize=8)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def can_traffic(counts: dict[str, int], path: Path) -> Path:
@@ -284,7 +297,7 @@ def can_traffic(counts: dict[str, int], path: Path) -> Path:
     ax.invert_yaxis()
     ax.set_xlabel("frames")
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def bars(labels: Sequence[str], series: dict[str, Sequence[float | None]], path: Path) -> Path:
@@ -306,4 +319,4 @@ def bars(labels: Sequence[str], series: dict[str, Sequence[float | None]], path:
         ax.tick_params(axis="x", labelsize=7)
         ax.grid(axis="x", alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save(fig, path)
