@@ -184,16 +184,24 @@ def differences(base: dict[str, Any], branch: dict[str, Any]) -> dict[str, float
 
 # -- the command -------------------------------------------------------------------------------------------
 
-def whatif(run: str | Path, out: Path, *, at_round: int | None = None, at_time: float | None = None,
-           assign: list[str] | tuple[str, ...] = (), planner: str | None = None,
-           params: dict[str, Any] | None = None, rerun: bool = True, progress=None) -> dict[str, Any]:
-    """Replay ``run`` to the fork point, branch it, run both to the end and write the report into ``out``.
+@dataclass
+class Request:
+    """A checked what-if: the recording rebuilt and the change that the branch makes."""
 
-    Returns the report (``report.json``'s content). Raises WhatIfError (one line) for bad input or a replay
-    that differs from its recording before the fork."""
-    from twin.orchestrator import PAUSED, Forced, Twin  # noqa: F401
-    from twin.recorder.memory import MemorySink
+    recording: Recording
+    out: Path
+    at_round: int | None
+    at_time: float | None
+    forced: list[Assignment]
+    planner: str | None
+    params: dict[str, Any]
+    rerun: bool
 
+
+def prepare(run: str | Path, out: Path, *, at_round: int | None = None, at_time: float | None = None,
+            assign: list[str] | tuple[str, ...] = (), planner: str | None = None,
+            params: dict[str, Any] | None = None, rerun: bool = True) -> Request:
+    """Check a what-if's input and rebuild its recording (WhatIfError, one line, for anything wrong)."""
     if (at_round is None) == (at_time is None):
         raise WhatIfError("give one of --at-round N and --at-time T")
     if at_round is not None and at_round < 1:
@@ -205,13 +213,12 @@ def whatif(run: str | Path, out: Path, *, at_round: int | None = None, at_time: 
         raise WhatIfError("-P: the branch's planner options need --planner")
     out = Path(out)
     rec = read_recording(run, out)
-    scenario, cfg = rec.scenario, rec.config
-    recorded = rec.summary
-    if at_round is not None and at_round > len(recorded.get("rounds", [])):
-        raise WhatIfError(f"--at-round {at_round}: the run has {len(recorded.get('rounds', []))} rounds")
+    rounds = rec.summary.get("rounds", [])
+    if at_round is not None and at_round > len(rounds):
+        raise WhatIfError(f"--at-round {at_round}: the run has {len(rounds)} rounds")
     for a in forced:
-        if a.task not in scenario.product.ids:
-            raise WhatIfError(f"--assign {a.task}={a.worker}: no task {a.task!r} in {scenario.name}")
+        if a.task not in rec.scenario.product.ids:
+            raise WhatIfError(f"--assign {a.task}={a.worker}: no task {a.task!r} in {rec.scenario.name}")
     if planner is not None:
         from planner.registry import PlannerError, load_class
 
@@ -219,7 +226,26 @@ def whatif(run: str | Path, out: Path, *, at_round: int | None = None, at_time: 
             load_class(planner)
         except PlannerError as exc:
             raise WhatIfError(f"--planner: {exc}") from None
+    return Request(rec, out, at_round, at_time, forced, planner, dict(params or {}), rerun)
 
+
+def whatif(run: str | Path, out: Path, *, progress=None, **options: Any) -> dict[str, Any]:
+    """:func:`prepare`, then :func:`execute`."""
+    return execute(prepare(run, out, **options), progress)
+
+
+def execute(req: Request, progress=None) -> dict[str, Any]:
+    """Replay the recording to the fork point, branch it, run both to the end and write the report.
+
+    Returns the report (``report.json``'s content). Raises WhatIfError (one line) for a replay that differs
+    from its recording before the fork, or a forced assignment the rule book refuses there."""
+    from twin.orchestrator import Forced, Twin
+    from twin.recorder.memory import MemorySink
+
+    rec, out, at_round, at_time = req.recording, req.out, req.at_round, req.at_time
+    forced, planner, params, rerun = req.forced, req.planner, req.params, req.rerun
+    scenario, cfg = rec.scenario, rec.config
+    recorded = rec.summary
     memory = MemorySink()
     base = Twin(scenario, replace(cfg, logging=False), None, run_id=rec.run_id, sinks=[memory])
     if at_round is not None:

@@ -29,13 +29,13 @@ def register(app: typer.Typer) -> None:
         from rich.table import Table
 
         from twin.runner import parse_params
-        from twin.whatif import _rows, whatif
+        from twin.whatif import _rows, execute, prepare
 
         console = Console(stderr=True)
-        params = parse_params(param)
+        req = prepare(run, out, at_round=at_round, at_time=at_time, assign=assign, planner=planner,
+                      params=parse_params(param), rerun=not no_rerun)
         if quiet:
-            report = whatif(run, out, at_round=at_round, at_time=at_time, assign=assign, planner=planner,
-                            params=params, rerun=not no_rerun)
+            report = execute(req)
         else:
             with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.fields[status]}"),
                           TimeElapsedColumn(), console=console) as bar:
@@ -49,8 +49,7 @@ def register(app: typer.Typer) -> None:
                     state["last"] = frac
                     bar.update(job, completed=state["offset"] + frac, status=f"sim {t:6.1f} s")
 
-                report = whatif(run, out, at_round=at_round, at_time=at_time, assign=assign, planner=planner,
-                                params=params, rerun=not no_rerun, progress=progress)
+                report = execute(req, progress)
                 bar.update(job, completed=200.0)
         table = Table(title=f"what-if: fork before round {report['fork']['round']} (t = {report['fork']['t_s']:g} s)")
         for col in ("KPI", "baseline", "branch", "branch - baseline"):
