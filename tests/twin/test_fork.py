@@ -38,46 +38,46 @@ def topic_hashes(path: Path) -> dict[str, str]:
     return {k: v.hexdigest() for k, v in out.items()}
 
 
+@pytest.mark.parametrize("planner", golden.PLANNERS)
 @pytest.mark.parametrize("scenario", golden.shipped())
-def test_fork_continues_as_the_uninterrupted_run(scenario, tmp_path):
-    for planner in golden.PLANNERS:
-        sc, cfg = resolve(scenario, planner=planner, rerun=False)
-        ref = Twin(sc, cfg, tmp_path / f"{planner}-ref", run_id="r").run()
-        ref_topics = topic_hashes(tmp_path / f"{planner}-ref" / "run.mcap")
-        n_rounds = len(ref["rounds"])
-        points = sorted({max(1, round(n_rounds * f)) for f in (0.25, 0.5, 0.75)})
-        memory = MemorySink()
-        run = Twin(sc, cfg, None, run_id="r", sinks=[memory])
-        run.pause_at_round = points[0]
-        forks: list[tuple[int, Twin]] = []
-        in_place: dict = {}
+def test_fork_continues_as_the_uninterrupted_run(scenario, planner, tmp_path):
+    sc, cfg = resolve(scenario, planner=planner, rerun=False)
+    ref = Twin(sc, cfg, tmp_path / f"{planner}-ref", run_id="r").run()
+    ref_topics = topic_hashes(tmp_path / f"{planner}-ref" / "run.mcap")
+    n_rounds = len(ref["rounds"])
+    points = sorted({max(1, round(n_rounds * f)) for f in (0.25, 0.5, 0.75)})
+    memory = MemorySink()
+    run = Twin(sc, cfg, None, run_id="r", sinks=[memory])
+    run.pause_at_round = points[0]
+    forks: list[tuple[int, Twin]] = []
+    in_place: dict = {}
 
-        def on_pause(tw):
-            if "snap" in in_place and not in_place.get("done"):
-                tw.restore(in_place["snap"])  # back to the second fork point after running on
-                memory.rewind(in_place["mark"])
-                in_place["done"] = True
-                tw.pause_at_round = next((p for p in points if p > tw.state.round + 1), None)
-                return
-            snap = tw.snapshot()
-            k = tw.state.round + 1
-            forks.append((k, tw.fork(snap, out_dir=tmp_path / f"{planner}-fork{k}", prefix=memory.mark(), run_id="r")))
-            later = [p for p in points if p > k]
-            if k == points[len(points) // 2] and "snap" not in in_place:
-                in_place["snap"], in_place["mark"] = snap, memory.mark()
-                tw.pause_at_step = tw.n + 150
-            else:
-                tw.pause_at_round = later[0] if later else None
+    def on_pause(tw):
+        if "snap" in in_place and not in_place.get("done"):
+            tw.restore(in_place["snap"])  # back to the second fork point after running on
+            memory.rewind(in_place["mark"])
+            in_place["done"] = True
+            tw.pause_at_round = next((p for p in points if p > tw.state.round + 1), None)
+            return
+        snap = tw.snapshot()
+        k = tw.state.round + 1
+        forks.append((k, tw.fork(snap, out_dir=tmp_path / f"{planner}-fork{k}", prefix=memory.mark(), run_id="r")))
+        later = [p for p in points if p > k]
+        if k == points[len(points) // 2] and "snap" not in in_place:
+            in_place["snap"], in_place["mark"] = snap, memory.mark()
+            tw.pause_at_step = tw.n + 150
+        else:
+            tw.pause_at_round = later[0] if later else None
 
-        end = run.run(on_pause=on_pause)
-        assert deterministic_view(end) == deterministic_view(ref), f"{scenario}/{planner}: in-place restore"
-        assert in_place.get("done"), f"{scenario}/{planner}: the in-place restore did not happen"
-        assert [k for k, _ in forks] == points
-        for k, fork in forks:
-            fork.run()
-            got = topic_hashes(tmp_path / f"{planner}-fork{k}" / "run.mcap")
-            differ = sorted(t for t in set(ref_topics) | set(got) if ref_topics.get(t) != got.get(t))
-            assert not differ, f"{scenario}/{planner} forked before round {k}: topics {differ} differ"
+    end = run.run(on_pause=on_pause)
+    assert deterministic_view(end) == deterministic_view(ref), f"{scenario}/{planner}: in-place restore"
+    assert in_place.get("done"), f"{scenario}/{planner}: the in-place restore did not happen"
+    assert [k for k, _ in forks] == points
+    for k, fork in forks:
+        fork.run()
+        got = topic_hashes(tmp_path / f"{planner}-fork{k}" / "run.mcap")
+        differ = sorted(t for t in set(ref_topics) | set(got) if ref_topics.get(t) != got.get(t))
+        assert not differ, f"{scenario}/{planner} forked before round {k}: topics {differ} differ"
 
 
 def test_a_planner_without_snapshot_is_refused_in_one_line():

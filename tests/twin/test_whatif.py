@@ -28,7 +28,7 @@ def test_no_change_reproduces_the_recording_exactly(recorded, tmp_path, capsys):
     assert report["fork"] == {"round": 9, "t_s": 52.79}
     assert report["divergence"] is None and report["baseline_reproduces_recording"]
     assert report["baseline"] == report["branch"]
-    assert set(report["differences"].values()) == {0, 0.0}
+    assert set(report["differences"].values()) == {0}
     # The branch's log is the recording, topic by topic (its first part replayed, the rest run from the fork).
     assert topic_hashes(out / "branch" / "run.mcap") == topic_hashes(recorded / "run.mcap")
     for name in ("report.md", "report.html", "gantt.png"):
@@ -91,7 +91,7 @@ def _rewrite(src: Path, dst: Path, change, meta_change=lambda name, md: md) -> N
         schema_ids = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in summary.schemas.items()}
         channel_ids = {cid: w.register_channel(c.topic, c.message_encoding, schema_ids.get(c.schema_id, 0),
                                                c.metadata) for cid, c in summary.channels.items()}
-        for schema, channel, m in reader.iter_messages(log_time_order=False):
+        for _schema, channel, m in reader.iter_messages(log_time_order=False):
             w.add_message(channel_ids[channel.id], m.log_time, change(channel.topic, bytes(m.data)), m.publish_time,
                           m.sequence)
         for md in reader.iter_metadata():

@@ -183,6 +183,9 @@ class Proximity:
         self._base: np.ndarray | None = None
         self._last_pair, self._last_hand = (0, 0), 0
         self._half = np.zeros(len(self.hg))
+        self._hand = None  # the working hand's point (set_body)
+        self._odo_h: np.ndarray | None = None  # odometers of the coherent bounds (_advance)
+        self._odo_r = 0.0
 
     @property
     def radii(self) -> np.ndarray:
