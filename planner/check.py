@@ -114,6 +114,9 @@ def check_planner(planner_id: str, products: Iterable[Product], seeds: Iterable[
     :class:`PlannerCheckError` listing every problem, or return the report when all is well (or when
     ``raise_on_problem`` is False)."""
     report = CheckReport(planner_id)
+    if getattr(load_class(planner_id), "needs_twin", False):
+        report.skipped.append(f"{planner_id}: it plans only in the twin (needs_twin), not in the kinematic evaluator")
+        return report
     keeps_separation = bool(getattr(load_class(planner_id), "keeps_separation", True))
     for product in products:
         for seed in seeds:

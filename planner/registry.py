@@ -32,8 +32,13 @@ class PlannerError(UserError):
     """A planner id is unknown or its plugin failed to load."""
 
 
-def available_planners() -> list[str]:
-    return sorted(discovered(GROUP, BUILTIN))
+def available_planners(evaluator: bool = False) -> list[str]:
+    """Registered planner ids; ``evaluator``: only those that plan in the kinematic evaluator (not a planner
+    that declares ``needs_twin``, e.g. one that rolls its options forward in the twin)."""
+    ids = sorted(discovered(GROUP, BUILTIN))
+    if evaluator:
+        ids = [i for i in ids if not getattr(load_class(i), "needs_twin", False)]
+    return ids
 
 
 def load_class(planner_id: str) -> type:

@@ -190,7 +190,7 @@ def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, sce
         from planner.registry import available_planners
 
         say("decision latency per planner")
-        planners = [p for p in available_planners() if p not in ("fixed-plan-v1",)]
+        planners = [p for p in available_planners(evaluator=True) if p not in ("fixed-plan-v1",)]
         res["planner_latency"] = _planner_latency(planners)
         say("rhc-v1 horizons and the CNN predictor")
         from twin.perf.rhc import bench_rhc

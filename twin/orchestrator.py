@@ -134,6 +134,7 @@ class Twin:
         if self.predictor is not None:
             pcfg["predictor_instance"] = self.predictor
         self.planner.reset(self.product, pcfg)
+        self._wants_twin = callable(getattr(self.planner, "attach_twin", None))  # a planner that looks ahead
         self.rounds = PlannerRound(self.planner, self.predictor, self.product, config.planner, config.predictor)
         self.link: ScrewdriverLink | None = None
         self.human: HumanComponent | None = None
@@ -174,6 +175,11 @@ class Twin:
         except BaseException:
             self._release()  # a misfit component leaves no open bus or FMU behind either
             raise
+        if self._wants_twin:
+            from twin.whatif import BranchOffer
+
+            self.planner.attach_twin(BranchOffer(self))
+            self.keep_round_snapshot = True  # its rounds fork the run from the snapshot before them
         # Asked in this order for the first step each needs; the cheapest answers first.
         self._stepped = [self.diagram.systems[k] for k in ("screwdriver", "human", "robot", "liveness")]
 

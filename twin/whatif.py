@@ -427,6 +427,16 @@ def write_report(report: dict[str, Any], out: Path, base_stops, branch_stops) ->
 
 # -- forks for a pending decision (the live supervisor, lookahead-v1) --------------------------------------
 
+class BranchOffer:
+    """What the twin offers a planner that looks ahead (``attach_twin``): the pending round's branches."""
+
+    def __init__(self, twin) -> None:
+        self._twin = twin
+
+    def branches(self, alternatives, horizon_s: float | None = None) -> list[dict[str, Any]]:
+        return branch_kpis(self._twin, alternatives, horizon_s)
+
+
 def branch_kpis(twin, alternatives, horizon_s: float | None = None) -> list[dict[str, Any]]:
     """Each alternative decision for the round being decided, rolled forward from the snapshot taken before
     it (``twin.round_snapshot``; ``keep_round_snapshot`` must be on) in one reused branch twin, recording

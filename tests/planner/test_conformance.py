@@ -22,7 +22,7 @@ SEEDS = (0, 1)
 
 
 @pytest.mark.parametrize("scenario", shipped_names())
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_conformance(planner_id: str, scenario: str) -> None:
     product = load(scenario).product
     report = check_planner(planner_id, [product], seeds=SEEDS[:1])
@@ -46,12 +46,12 @@ def test_conformance(planner_id: str, scenario: str) -> None:
         assert may_do(a["worker"], product.task(a["task"]), product.cell), a
 
 
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_other_seed_also_conforms(planner_id: str) -> None:
     check_planner(planner_id, [load("hdd").product], seeds=SEEDS[1:])
 
 
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_conforms_on_generated_products(planner_id: str) -> None:
     report = check_planner(planner_id, generated_products(sizes=(7,), seeds=(3,)), seeds=(0,), determinism=False)
     assert report.runs >= 1

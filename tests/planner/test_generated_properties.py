@@ -33,7 +33,7 @@ def test_every_generated_file_is_valid_and_says_what_it_is(family: str, n: int, 
             cell.table_size[1] / 2
 
 
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(family=families, n=sizes, seed=seeds)
 def test_every_planner_finishes_generated_products_within_the_rules(planner_id: str, family: str, n: int,

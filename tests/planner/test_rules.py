@@ -169,7 +169,7 @@ SR2_PRODUCT = Product("sr2", (
 ), CELL)
 
 
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_sr2_when_the_human_takes_a_rusted_screw_beside_the_busy_robot(planner_id: str) -> None:
     planner = _planner(planner_id, SR2_PRODUCT)
     state = _state(SR2_PRODUCT, busy={"robot": "t"})
@@ -184,7 +184,7 @@ def test_sr2_when_the_human_takes_a_rusted_screw_beside_the_busy_robot(planner_i
 
 def test_a_rusted_screw_beside_the_busy_robot_is_refused_for_every_safe_planner_over_a_run() -> None:
     """The same situation over a whole evaluated run: no separation breach judged by the rule book."""
-    for pid in available_planners():
+    for pid in available_planners(evaluator=True):
         if pid == "nongame-v1":
             continue
         planner = _planner(pid, SR2_PRODUCT)
@@ -198,7 +198,7 @@ WR_PRODUCT = Product("wr", tuple(
     CellSpec(human_start=(0.85, 0.0, 0.1), robot_start=(0.3, -0.25, 0.3), working_range=(0.0, 0.6)))
 
 
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_no_planner_gives_the_robot_a_task_outside_its_working_range(planner_id: str) -> None:
     """001 Sec. 3.1 constraint 2 (Fig. 1)."""
     planner = _planner(planner_id, WR_PRODUCT)
@@ -210,7 +210,7 @@ def test_no_planner_gives_the_robot_a_task_outside_its_working_range(planner_id:
             assert rules.in_working_range(WR_PRODUCT.task(a["task"]), WR_PRODUCT.cell), a
 
 
-@pytest.mark.parametrize("planner_id", available_planners())
+@pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_shipped_case3_working_range(planner_id: str) -> None:
     """001 Table 5 case 3: S1 and S3 lie outside the cobot's working range; nobody sends it there."""
     from twin.scenario import load

@@ -166,7 +166,7 @@ def _first_index(values: list[Any]) -> list[int]:
 
 def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "", *,
               max_episodes: int | None = None) -> Sweep:
-    from planner.registry import available_planners
+    from planner.registry import available_planners, load_class
 
     problems: list[str] = []
 
@@ -234,6 +234,8 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "", *,
             bad(f"planners[{i}]", f"unknown planner {p!r} (known: {', '.join(known)})")
         elif p in NOT_SWEEPABLE:
             bad(f"planners[{i}]", f"{p} {NOT_SWEEPABLE[p]}")
+        elif engine == "evaluator" and getattr(load_class(p), "needs_twin", False):
+            bad(f"planners[{i}]", f"{p} plans only in the twin: use engine = \"twin\"")
         if first_planner[i] != i:
             bad(f"planners[{i}]", f"duplicate planner {p!r}")
 
