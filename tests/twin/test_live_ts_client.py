@@ -108,7 +108,8 @@ def _start_live(out: Path, *extra: str) -> tuple[subprocess.Popen, str]:
 
 
 # What a supervisor does from a tool built on the reference client: parameters (the param service, read back,
-# setParameters, one out of range), a veto, an approve, a request the server cannot read, then approve the rest.
+# setParameters, one out of range), a what-if of the pending decision, a veto, an approve, a request the server
+# cannot read, then approve the rest.
 STEPS = [
     {"pending": True},
     {"call": "/supervisor/param", "request": {"name": "SR1", "value": 0.2}},
@@ -117,6 +118,7 @@ STEPS = [
     {"call": "/supervisor/param", "request": {"name": "SR1", "value": 5.0}},
     {"call": "/supervisor/approve", "request": {"round": "$round"}},
     {"pending": True},
+    {"call": "/supervisor/whatif", "request": {"round": "$round", "horizon_s": 5.0}},
     {"call": "/supervisor/veto", "request": {"round": "$round", "task": "$task"}},
     {"call": "/supervisor/approve", "request": [1]},
     {"approveUntilEnd": True},
@@ -161,7 +163,7 @@ def test_the_reference_client_connects_lists_and_subscribes(ts_run) -> None:
 def test_the_reference_client_calls_the_supervisor_services(ts_run) -> None:
     lines = ts_run["lines"]
     calls = [x for x in lines if x["event"] == "call"]
-    sr1, params_get, params_set, bad, approve, veto, unreadable = (
+    sr1, params_get, params_set, bad, approve, whatif, veto, unreadable = (
         calls[0], *[x for x in lines if x["event"] == "parameters"], *calls[1:])
     assert sr1["ok"] and sr1["response"]["ok"] and sr1["response"]["detail"] == "SR1 = 0.2 m", sr1
     assert params_get["values"] == {"SR1": pytest.approx(0.2), "SR2": pytest.approx(0.25)}
@@ -173,6 +175,11 @@ def test_the_reference_client_calls_the_supervisor_services(ts_run) -> None:
     undecided = next(a for a in pending[1]["assignments"] if not a["decided"])
     assert veto["request"] == {"round": pending[1]["round"], "task": undecided["task"], "client": "ts-client"}
     assert veto["ok"] and veto["response"]["ok"], veto
+    # the what-if: one branch as proposed and one per assignment left out, each with its KPIs
+    branches = whatif["response"]["branches"]
+    assert whatif["ok"] and whatif["response"]["ok"], whatif
+    assert len(branches) == 1 + len(pending[1]["assignments"])
+    assert {"makespan_to_go_s", "protective_stops", "time_in_stop_s", "violations", "finished"} <= set(branches[0])
     # a request that is not a JSON object: a serviceCallFailure with the server's reason
     assert unreadable["ok"] is False and "must be a JSON object" in unreadable["failure"], unreadable
     assert not [x for x in lines if x["event"] in ("approveRefused", "fatal", "clientError")]

@@ -85,6 +85,10 @@ class SupervisorPort:
     def check_interrupt(self) -> None:
         self._twin.check_interrupt()
 
+    def keep_round_snapshots(self) -> None:
+        """Snapshot the run before every round, so a pending decision can be forked (``whatif``)."""
+        self._twin.keep_round_snapshot = True
+
     def whatif(self, alternatives, horizon_s: float | None = None) -> list[dict[str, Any]]:
         """Each alternative decision for the pending round rolled forward in a fork of the run, recording
         off (:func:`twin.whatif.branch_kpis`)."""

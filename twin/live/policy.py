@@ -26,7 +26,11 @@ waits for a verdict (``/supervisor/pending``)::
 
 Conditions (``when``): ``always``, ``round`` (``round = N``), ``task``
 (``task = "s1"``, optional ``worker``), ``robot_near_hand`` /
-``human_near_tool`` (``distance_m``), ``separation_below`` (``value_m``).
+``human_near_tool`` (``distance_m``), ``separation_below`` (``value_m``),
+``whatif_fewer_stops`` (optional ``horizon_s``, ``margin`` default 1): the
+assignments whose leaving-out gives at least ``margin`` fewer protective
+stops than the decision as proposed, asked of the twin itself through
+``/supervisor/whatif`` (each alternative rolled forward in a fork of the run).
 Actions (``then``): ``approve``, ``veto``, ``reassign`` (optional ``worker``)
 act on the assignments the condition matched; ``pause`` (optional
 ``for_s``), ``resume``, ``hazard`` (``task``, default the matched ones),
@@ -50,10 +54,12 @@ from typing import Any
 from twin.live.params import PARAMS
 
 CONDITIONS = {"always": (), "round": ("round",), "task": ("task",), "robot_near_hand": ("distance_m",),
-              "human_near_tool": ("distance_m",), "separation_below": ("value_m",)}
+              "human_near_tool": ("distance_m",), "separation_below": ("value_m",), "whatif_fewer_stops": ()}
+WHATIF_CONDITIONS = ("whatif_fewer_stops",)
 ACTIONS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
 VERDICTS = ("approve", "veto", "reassign")
-RULE_KEYS = {"when", "then", "once", "round", "task", "worker", "distance_m", "value_m", "for_s", "name", "value"}
+RULE_KEYS = {"when", "then", "once", "round", "task", "worker", "distance_m", "value_m", "for_s", "name", "value",
+             "horizon_s", "margin"}
 
 
 class PolicyError(Exception):
@@ -116,7 +122,7 @@ def policy_from_dict(data: dict[str, Any], label: str) -> Policy:
         for key in CONDITIONS[when]:
             if key not in r:
                 problems.append(f"{where}: when = {when!r} needs {key}")
-        for key in ("distance_m", "value_m", "for_s"):
+        for key in ("distance_m", "value_m", "for_s", "horizon_s", "margin"):
             if key in r and (isinstance(r[key], bool) or not isinstance(r[key], (int, float)) or r[key] <= 0):
                 problems.append(f"{where}: {key}: expected a positive number, got {r[key]!r}")
         if "worker" in r and r["worker"] not in ("human", "robot"):
@@ -149,6 +155,16 @@ def _matches(rule: Rule, p: dict[str, Any]) -> list[dict[str, Any]] | None:
         return hit or None
     if w == "separation_below":
         return open_ if p["separation_m"] < a["value_m"] else None
+    if w == "whatif_fewer_stops":
+        # /supervisor/whatif's branches: the decision as proposed, then each of its assignments left out.
+        branches = p.get("whatif") or []
+        if len(branches) != len(p["assignments"]) + 1:
+            return None
+        proposed = branches[0]["protective_stops"]
+        margin = a.get("margin", 1)
+        hit = [x for x, b in zip(p["assignments"], branches[1:], strict=True)
+               if not x.get("decided") and proposed - b["protective_stops"] >= margin]
+        return hit or None
     return None
 
 
@@ -236,6 +252,17 @@ def supervise(url: str, policy: Policy, *, name: str | None = None, say: Callabl
             done_rounds.add(p["round"])
             d = ", ".join(f"{a['task']}->{a['worker']}" for a in p["assignments"])
             say(f"round {p['round']} at t = {p['t_s']:.2f} s: {d} (separation {p['separation_m']:.3f} m)")
+            asks = [r for r in policy.rules if r.when in WHATIF_CONDITIONS]
+            if asks:
+                req = {"round": p["round"], **({"horizon_s": asks[0].args["horizon_s"]}
+                                               if "horizon_s" in asks[0].args else {})}
+                try:
+                    reply = client.call("/supervisor/whatif", req)
+                except ProtocolError as exc:
+                    reply = {"ok": False, "detail": str(exc)}
+                log.append({"service": "/supervisor/whatif", "request": req, "why": "whatif", "reply": reply})
+                p["whatif"] = reply.get("branches") if reply.get("ok") else None
+                say("  whatif -> " + (reply.get("detail", "") if reply.get("ok") else f"refused: {reply.get('detail')}"))
             for service, req, why in plan_requests(policy, p, fired):
                 try:
                     reply = client.call(service, req)

@@ -18,6 +18,11 @@ recording (``twin/assets/foxglove_layout.json``). On top:
   parameters (Foxglove's Parameters panel), range-checked;
 - ``/supervisor/pending`` (live only, not in the MCAP): the decision waiting
   for a verdict, re-sent every 0.25 s while it waits;
+- ``/supervisor/whatif`` (``{"round": 3, "alternatives": [[{"task": "s1", "worker": "robot"}], []],
+  "horizon_s": 30}``; no alternatives: the decision as proposed and each assignment left out): every
+  alternative for the pending decision rolled forward in a fork of the run, recording off; the answer has
+  ``branches``, each with its ``assignments``, ``makespan_to_go_s``, ``protective_stops``, ``time_in_stop_s``,
+  ``violations``, ``tasks_done`` and ``finished``. The run waits while the supervisor asks;
 - ``/supervisor/login`` (``{"token": "..."}``): beyond loopback, a client steers only after it proved the
   run's control token (``twin.live.access``). Until then its service calls fail (``serviceCallFailure``), its
   parameter writes keep the old values and its client publish is ignored, each with a status message and a
@@ -67,6 +72,18 @@ RESPONSE_SCHEMA = {"type": "object", "properties": {
 PENDING_SCHEMA = {"type": "object", "properties": {"round": {"type": "integer"}, "t_s": {"type": "number"},
                                                    "assignments": {"type": "array"}}}
 REPLY_TIMEOUT_S = 15.0
+WHATIF_SERVICE = "/supervisor/whatif"
+WHATIF_TIMEOUT_S = 300.0  # branches rolled to the end of a long product take a while
+_ASSIGNMENT = {"type": "object", "properties": {"task": {"type": "string"},
+                                                "worker": {"type": "string", "enum": ["human", "robot"]}}}
+WHATIF_SCHEMA = {"type": "object", "properties": {
+    "round": {"type": "integer"}, "horizon_s": {"type": "number"}, "client": {"type": "string"},
+    "alternatives": {"type": "array", "items": {"type": "array", "items": _ASSIGNMENT}}}}
+WHATIF_RESPONSE_SCHEMA = {"type": "object", "properties": {
+    **RESPONSE_SCHEMA["properties"], "branches": {"type": "array", "items": {"type": "object", "properties": {
+        "assignments": {"type": "array", "items": _ASSIGNMENT}, "makespan_to_go_s": {"type": "number"},
+        "protective_stops": {"type": "integer"}, "time_in_stop_s": {"type": "number"},
+        "violations": {"type": "integer"}, "tasks_done": {"type": "integer"}, "finished": {"type": "boolean"}}}}}}
 
 
 def mcap_schemas() -> dict[str, tuple[str, Schema]]:
@@ -104,6 +121,9 @@ class LiveServer(ServerListener):
         schema = ServiceSchema(name="hrc_twin.SupervisorCommand", request=_json_schema("supervisor.request", REQUEST_SCHEMA),
                                response=_json_schema("supervisor.response", RESPONSE_SCHEMA))
         services = [Service(f"/supervisor/{op}", schema=schema, handler=self._service(op)) for op in SERVICE_OPS]
+        services.append(Service(WHATIF_SERVICE, handler=self._service("whatif", WHATIF_TIMEOUT_S), schema=ServiceSchema(
+            name="hrc_twin.SupervisorWhatIf", request=_json_schema("supervisor.whatif", WHATIF_SCHEMA),
+            response=_json_schema("supervisor.whatif_response", WHATIF_RESPONSE_SCHEMA))))
         services.append(Service(LOGIN_SERVICE, handler=self._login_service, schema=ServiceSchema(
             name="hrc_twin.SupervisorLogin", request=_json_schema("supervisor.login", LOGIN_SCHEMA),
             response=_json_schema("supervisor.response", RESPONSE_SCHEMA))))
@@ -153,12 +173,12 @@ class LiveServer(ServerListener):
 
     # -- in ---------------------------------------------------------------------------------
     def _ask(self, op: str, args: dict[str, Any], client_id: int, *, denied: str | None = None,
-             origin: str | None = None) -> dict[str, Any]:
+             origin: str | None = None, timeout: float = REPLY_TIMEOUT_S) -> dict[str, Any]:
         peer = self.access.peer(client_id)
         fut = self.session.submit(op, args, client_id, str(args.get("client", "")), address=peer.address,
                                   origin=origin or self.access.origin(client_id), port=peer.port, denied=denied)
         try:
-            return fut.result(timeout=REPLY_TIMEOUT_S)
+            return fut.result(timeout=timeout)
         except TimeoutError:
             return {"ok": False, "detail": "the twin did not answer in time"}
 
@@ -171,14 +191,14 @@ class LiveServer(ServerListener):
                else "the run takes no control token (twin run --control-token)")
         return f"read-only beyond loopback (client {addr}): {how}"
 
-    def _service(self, op: str):
+    def _service(self, op: str, timeout: float = REPLY_TIMEOUT_S):
         def handler(req: ServiceRequest) -> bytes:
             args = _request(req)
             why = self._read_only(req.client_id)
             if why is not None:
                 reply = self._ask(op, args, req.client_id, denied=why)
                 raise Refused(f"{req.service_name}: {reply['detail']}")
-            return json.dumps(self._ask(op, args, req.client_id), sort_keys=True).encode()
+            return json.dumps(self._ask(op, args, req.client_id, timeout=timeout), sort_keys=True).encode()
 
         return handler
 

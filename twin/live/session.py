@@ -43,7 +43,7 @@ from twin.events import SupervisorAction
 from twin.live.access import is_loopback
 from twin.live.params import PARAMS, check
 
-OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
+OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param", "whatif")
 
 
 @dataclass(frozen=True)
@@ -127,6 +127,7 @@ class Supervision:
         self.refused: Counter[str] = Counter()
         self.by_client: dict[tuple[str, str], Counter[str]] = {}  # (address, origin) -> accepted / refused
         self.logins: Counter[str] = Counter()
+        self.questions: Counter[str] = Counter()  # /supervisor/whatif asked (accepted) or refused
         self.seq = 0
         self.wall: list[dict[str, Any]] = []
         self.publish = None  # server hook: publish(topic, payload) for live-only prompts
@@ -164,6 +165,7 @@ class Supervision:
         """Supervise ``twin``: it calls this object's hooks with its narrow port (twin.components.port), the
         only handle this object keeps of it."""
         self._twin = twin.attach_supervisor(self)
+        self._twin.keep_round_snapshots()  # /supervisor/whatif forks the run from before the pending round
 
     # -- the orchestrator's hooks -----------------------------------------------------------
     def tick(self, twin, t: float) -> bool:
@@ -263,6 +265,8 @@ class Supervision:
                         for (addr, origin), n in sorted(self.by_client.items())],
             **({"logins": {"accepted": self.logins["accepted"], "refused": self.logins["refused"]}}
                if self.opts.shared else {}),
+            **({"whatif": {"asked": self.questions["accepted"], "refused": self.questions["refused"]}}
+               if sum(self.questions.values()) else {}),
         }}
 
     # -- commands (twin thread) --------------------------------------------------------------
@@ -300,6 +304,8 @@ class Supervision:
             return self._record(twin, t, who, "login", True, "control granted with the token")
         if op not in OPS:
             return self._refuse(twin, t, who, op or "?", f"unknown command {op!r} (one of {', '.join(OPS)})")
+        if op == "whatif":
+            return self._whatif(twin, t, who, a)
         if op == "param":
             pname = str(a.get("name", ""))
             value, why = check(pname, a.get("value"), self.parameters())
@@ -389,6 +395,51 @@ class Supervision:
             return f"the cell's rules forbid it: {v.kind.value}: {v.detail}"
         return ""
 
+    def _whatif(self, twin, t: float, who: Who, a: dict[str, Any]) -> dict[str, Any]:
+        """The pending decision's alternatives, each rolled forward in a fork of the run (recording off): the
+        supervisor sees each one's consequence before its verdict. Without ``alternatives``: the decision as
+        proposed, then each proposed assignment left out (that worker waits). A question, not an
+        intervention: recorded on /supervisor, not counted among the interventions."""
+        p = self.pending
+        if p is None:
+            return self._refuse(twin, t, who, "whatif", "no decision is waiting for a verdict")
+        rnd = a.get("round", p["round"])
+        if rnd != p["round"]:
+            return self._refuse(twin, t, who, "whatif", f"round {rnd} is not the pending round {p['round']}")
+        horizon = a.get("horizon_s")
+        if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, float))
+                                    or not horizon > 0):
+            return self._refuse(twin, t, who, "whatif", f"horizon_s must be a positive number, got {horizon!r}")
+        proposed = list(p["assignments"])
+        raw = a.get("alternatives")
+        if raw is None:
+            alts = [proposed] + [[x for x in proposed if x is not y] for y in proposed]
+        else:
+            alts, why = _alternatives(raw)
+            if alts is None:
+                return self._refuse(twin, t, who, "whatif", why)
+        state = p["state"]
+        for alt in alts:
+            taken: list[Assignment] = []
+            for x in alt:
+                v = rules.admission(twin.product, state, x.worker, x.task, taken=taken, blocked=state.blocked)
+                if v is not None:
+                    return self._refuse(twin, t, who, "whatif", f"{x.task}->{x.worker}: {v.kind.value}: {v.detail}",
+                                        task=x.task, worker=x.worker)
+                taken.append(x)
+        wall = time.perf_counter()
+        branches = twin.whatif(alts, None if horizon is None else float(horizon))
+        if self._wall0 is not None:  # the supervisor's thinking time is not simulated time
+            self._wall0 += time.perf_counter() - wall
+        out = [{"assignments": [{"task": x.task, "worker": x.worker} for x in alt], **k}
+               for alt, k in zip(alts, branches, strict=True)]
+        detail = "; ".join(
+            f"[{', '.join(f'{x.task}->{x.worker}' for x in alt) or 'wait'}]: {k['makespan_to_go_s']:.1f} s to go, "
+            f"{k['protective_stops']} stops" for alt, k in zip(alts, branches, strict=True))
+        reply = self._record(twin, t, who, "whatif", True, detail, round=p["round"])
+        return {**reply, "branches": out,
+                "horizon_s": horizon}
+
     def _resume(self, twin, t: float, who: Who, detail: str) -> dict[str, Any]:
         self.paused, self.pause_until = False, None
         return self._record(twin, t, who, "resume", True, detail)
@@ -427,6 +478,8 @@ class Supervision:
         outcome = "accepted" if accepted else "refused"
         if action == "login":  # not an intervention: counted apart
             self.logins[outcome] += 1
+        elif action == "whatif":  # a question, not an intervention
+            self.questions[outcome] += 1
         else:
             (self.counts if accepted else self.refused)[action] += 1
             if who.origin is not None:
@@ -442,3 +495,21 @@ class Supervision:
         """Mirror every MCAP message to the live server (the same topics, schemas and bytes)."""
         if self.server is not None:
             twin.tap(self.server.mirror)
+
+
+def _alternatives(raw: Any) -> tuple[list[list[Assignment]] | None, str]:
+    """``[[{"task", "worker"}, ...], ...]`` -> assignments per alternative, or (None, why)."""
+    if not isinstance(raw, list) or not raw or len(raw) > 8:
+        return None, "alternatives: expected a list of 1 to 8 decisions"
+    out = []
+    for i, alt in enumerate(raw):
+        if not isinstance(alt, list):
+            return None, f"alternatives[{i}]: expected a list of {{task, worker}}"
+        one = []
+        for x in alt:
+            if not isinstance(x, dict) or not isinstance(x.get("task"), str) or x.get("worker") not in ("human",
+                                                                                                          "robot"):
+                return None, f"alternatives[{i}]: each entry needs task and worker (human or robot), got {x!r}"
+            one.append(Assignment(x["task"], x["worker"]))
+        out.append(one)
+    return out, ""
