@@ -148,6 +148,15 @@ def evaluate(
     # one round are reused in the next until then.
     worker_state: dict[str, WorkerState | None] = {"human": None, "robot": None}
     failed_so_far: tuple[tuple[Failure, ...], frozenset[tuple[str, str]]] = ((), frozenset())
+    # round(x, 6) of the run's times: a round's time is also the start of what it dispatches and the end of what
+    # finished at it, and round() is a decimal conversion (0.0 is left to round() itself: it keeps the sign).
+    rounded: dict[float, float] = {}
+
+    def r6(x: float) -> float:
+        v = rounded.get(x) if x else None
+        if v is None:
+            v = rounded[x] = round(x, 6)
+        return v
 
     def settled() -> bool:
         return rules.nothing_left(product, remaining, done, excluded=excluded_tasks(planner), blocked_tasks=cap.tasks)
@@ -221,7 +230,7 @@ def evaluate(
             latency_ms = 0.0
         rounds.append({
             "round": n_round,
-            "t_s": round(t, 6),
+            "t_s": r6(t),
             "decision": [{"task": a.task, "worker": a.worker} for a in decision.assignments],
             "preview": [{"task": a.task, "worker": a.worker} for a in decision.preview],
             "cost": decision.cost,
@@ -260,14 +269,13 @@ def evaluate(
     # 001 Sec. 3.2 constraint 1 from each dispatch (heading to the task) to the end of the work, as the twin
     # judges it; passes on the way are left to the twin's speed-and-separation monitor.
     violations.extend(rules.separation_breaches(product, [(s.task, s.worker, s.t0, s.t2) for s in segments]))
-    finished = (not remaining or settled()) \
-        and all(c is None for c in current.values())
+    finished = (not remaining or settled()) and current["human"] is None and current["robot"] is None
     if finished and cap.tasks:
         finished, end_reason = False, "blocked"
     elif not finished and end_reason == "finished":
         end_reason = "deadlock"
     assignments = [
-        {"task": s.task, "worker": s.worker, "start_s": round(s.t0, 6), "end_s": round(s.t2, 6), "outcome": s.outcome}
+        {"task": s.task, "worker": s.worker, "start_s": r6(s.t0), "end_s": r6(s.t2), "outcome": s.outcome}
         for s in segments
     ]
     return EvalResult(

@@ -57,6 +57,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import compress
 from typing import Any
 
 import numpy as np
@@ -161,7 +162,7 @@ def parse_weights(config: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _minmax(x: np.ndarray) -> np.ndarray:
-    lo, hi = x.min(), x.max()
+    lo, hi = np.minimum.reduce(x, axis=None), np.maximum.reduce(x, axis=None)  # x.min(), x.max() without the wrappers
     if hi - lo < 1e-12:
         return np.zeros_like(x)
     return (x - lo) / (hi - lo)
@@ -205,9 +206,19 @@ class Geometry:
         those of :func:`stackelberg`; a round's game is a few dozen cells, too few for numpy to pay off.
         The weights are finite (:func:`parse_weights`).
         """
-        rows, c_eff, c_state = self._terms[0 if allow_idle else 1]
+        rows, c_eff, c_state = self._terms_idle if allow_idle else self._terms_progress
         h0, h1, h2, h3 = _floats(w_h, 4)
         c0, c1, c2 = _floats(w_c, 3)
+        if len(rows) == 1:  # a busy human: one row, the cobot's terms are needed once each
+            i, cols, us, pen, h_e, h_s = rows[0]
+            j = -1
+            u_c = -math.inf
+            for k in cols:                                                   # step 1: j'_i, ties to the lower j
+                u = c0 * us[k] + (c1 * c_eff[k] + c2 * c_state[k])           # 001 Eq. (11)
+                if u > u_c:
+                    u_c = u
+                    j = k
+            return i, j, (h0 * us[j] + (h1 * h_e + h2 * h_s)) + h3 * pen[j], u_c   # 001 Eq. (8)
         col = [c1 * e + c2 * st for e, st in zip(c_eff, c_state)]  # noqa: B905 - one per action; 001 Eq. (11)
         best_i = best_j = -1
         best_h = best_c = -math.inf
@@ -227,26 +238,43 @@ class Geometry:
         return best_i, best_j, best_h, best_c
 
     @cached_property
-    def _terms(self) -> tuple[tuple[tuple, list[float], list[float]], ...]:
-        """For :meth:`solve`, with idle joint actions and without: the rows that have an admissible column, each
-        as (i, admissible columns, U_safety row, penalty row, h_eff, h_state), and the cobot's terms."""
-        us, pen = self.u_safety.tolist(), self.penalty.tolist()
-        h_eff, h_state = self.h_eff.tolist(), self.h_state.tolist()
-        c_eff, c_state = self.c_eff.tolist(), self.c_state.tolist()
-        out = []
-        for ok in (self.admissible, self.admissible_progress):
-            rows = []
-            for i, flags in enumerate(ok.tolist()):
-                cols = tuple(j for j, f in enumerate(flags) if f)
-                if cols:
-                    rows.append((i, cols, us[i], pen[i], h_eff[i], h_state[i]))
-            out.append((tuple(rows), c_eff, c_state))
-        return tuple(out)
+    def _picks(self) -> dict[tuple[int, int], tuple]:
+        """The planner's memo of the weight-free part of each decision taken on this geometry."""
+        return {}
+
+    @cached_property
+    def _terms_idle(self) -> tuple[tuple[tuple, ...], list[float], list[float]]:
+        """For :meth:`solve` with idle joint actions: the rows that have an admissible column, each as (i,
+        admissible columns, U_safety row, penalty row, h_eff, h_state), and the cobot's terms."""
+        return self._rows_of(self.admissible)
+
+    @cached_property
+    def _terms_progress(self) -> tuple[tuple[tuple, ...], list[float], list[float]]:
+        """:attr:`_terms_idle` for the joint actions in which somebody works."""
+        return self._rows_of(self.admissible_progress)
+
+    @cached_property
+    def _lists(self) -> tuple[list, list, list[float], list[float], list[float], list[float]]:
+        return (self.u_safety.tolist(), self.penalty.tolist(), self.h_eff.tolist(), self.h_state.tolist(),
+                self.c_eff.tolist(), self.c_state.tolist())
+
+    def _rows_of(self, ok: np.ndarray) -> tuple[tuple[tuple, ...], list[float], list[float]]:
+        us, pen, h_eff, h_state, c_eff, c_state = self._lists
+        columns = range(ok.shape[1])
+        rows = []
+        for i, flags in enumerate(ok.tolist()):
+            cols = tuple(compress(columns, flags))
+            if cols:
+                rows.append((i, cols, us[i], pen[i], h_eff[i], h_state[i]))
+        return tuple(rows), c_eff, c_state
 
 
 def _floats(w: Sequence[float] | np.ndarray, n: int) -> list[float]:
     """The first ``n`` weights as Python floats (the same doubles)."""
-    return w.tolist()[:n] if isinstance(w, np.ndarray) else [float(x) for x in w[:n]]
+    if isinstance(w, np.ndarray):
+        v = w.tolist()
+        return v if len(v) == n else v[:n]
+    return [float(x) for x in w[:n]]
 
 
 def build_geometry(
@@ -297,7 +325,9 @@ def build_geometry(
         one = task_h[:, None] ^ task_c[None, :]
         ok &= one & ~(task_h[:, None] & works_c[None, :]) & ~(works_h[:, None] & task_c[None, :])
     progress = (task_h | works_h)[:, None] | (task_c | works_c)[None, :]
-    ok_progress = ok & progress if np.any(ok & progress) else ok
+    ok_progress = ok & progress
+    if not np.logical_or.reduce(ok_progress, axis=None):
+        ok_progress = ok
     return Geometry(tuple(human), tuple(cobot), d, u_safety, h_eff, c_eff, s_h, s_c, penalty, ok, progress,
                     ok_progress, excl)
 
@@ -502,24 +532,36 @@ class StackelbergPlanner(PlannerBase):
 
     def decide(self, state: CellState) -> Decision:
         geo, i, j, u_h, u_c = self._solve(state)
-        ah, ac = geo.human[i], geo.cobot[j]
-        out = []
-        if ah.kind == "task" and not state.workers["human"].busy:
-            out.append(Assignment(ah.task, "human"))
-        if ac.kind == "task" and not state.workers["robot"].busy:
-            out.append(Assignment(ac.task, "robot"))
+        # What a joint action decides depends on the round's geometry only (whether a worker is busy is part of
+        # its key), so it is worked out once per geometry and pick; the utilities are the weights'.
+        pick = geo._picks.get((i, j))
+        if pick is None:
+            pick = geo._picks[(i, j)] = _pick(geo, i, j, state)
+        assignments, predicted, d_hc, n_h, n_c, note = pick
         return Decision(
-            tuple(out),
-            predicted_human=tuple(ah.position),  # type: ignore[arg-type]
+            assignments,
+            predicted_human=predicted,
             cost=-u_h,
-            scores={"u_h": u_h, "u_c": u_c, "d_hc_m": float(geo.distance[i, j]),
-                    "n_human_actions": float(len(geo.human)), "n_cobot_actions": float(len(geo.cobot))},
-            note=f"human {ah.kind} {ah.task or ''}, cobot {ac.kind} {ac.task or ''}".strip(),
+            scores={"u_h": u_h, "u_c": u_c, "d_hc_m": d_hc, "n_human_actions": n_h, "n_cobot_actions": n_c},
+            note=note,
         )
 
     @classmethod
     def conformance_config(cls, product: Product, seed: int) -> dict:
         return {"weights": {k: list(v) for k, v in DEFAULT_WEIGHTS.items()}}
+
+
+def _pick(geo: Geometry, i: int, j: int, state: CellState) -> tuple:
+    """The weight-free part of a decision for the joint action (i, j): assignments, predicted human position,
+    D_{h-i/c-j}, the action counts and the note."""
+    ah, ac = geo.human[i], geo.cobot[j]
+    out = []
+    if ah.kind == "task" and not state.workers["human"].busy:
+        out.append(Assignment(ah.task, "human"))
+    if ac.kind == "task" and not state.workers["robot"].busy:
+        out.append(Assignment(ac.task, "robot"))
+    return (tuple(out), tuple(ah.position), float(geo.distance[i, j]), float(len(geo.human)), float(len(geo.cobot)),
+            f"human {ah.kind} {ah.task or ''}, cobot {ac.kind} {ac.task or ''}".strip())
 
 
 class NonGamePlanner(StackelbergPlanner):

@@ -27,10 +27,11 @@ def nondominated_mask(points: np.ndarray) -> np.ndarray:
     n = len(f)
     if n == 0:
         return np.zeros(0, dtype=bool)
-    le = np.all(f[:, None, :] <= f[None, :, :], axis=2)
-    lt = np.any(f[:, None, :] < f[None, :, :], axis=2)
+    # np.all / np.any as their ufunc reductions (the same booleans, without the wrappers: an archive's rows are few)
+    le = np.logical_and.reduce(f[:, None, :] <= f[None, :, :], axis=2)
+    lt = np.logical_or.reduce(f[:, None, :] < f[None, :, :], axis=2)
     dom = le & lt                       # dom[i, j]: i dominates j
-    return ~np.any(dom, axis=0)
+    return ~np.logical_or.reduce(dom, axis=0)
 
 
 def grid_density(points: np.ndarray, divisions: int = 10,
@@ -70,7 +71,7 @@ class Archive:
         """Merge candidates (rows); drop dominated ones and exact duplicates in objective space."""
         x = np.atleast_2d(np.asarray(x, dtype=float))
         f = np.atleast_2d(np.asarray(f, dtype=float))
-        keep = np.all(np.isfinite(f), axis=1)
+        keep = np.logical_and.reduce(np.isfinite(f), axis=1)
         x, f = x[keep], f[keep]
         if len(f) == 0:
             return

@@ -92,21 +92,26 @@ def choose_leader(front_x: np.ndarray, front_f: np.ndarray, f_i: np.ndarray, rng
     """001 Sec. 4.2.2: filtering strategy, then the least dense grid cell."""
     if len(front_f) == 0:
         return None
-    return _leader(front_x, front_f, grid_density(front_f, divisions), f_i, rng)
+    f = np.asarray(front_f, dtype=float)
+    return front_x[_leader(_dominators(f, np.atleast_2d(f_i))[0], grid_density(f, divisions).tolist(), rng)]
 
 
-def _leader(front_x: np.ndarray, front_f: np.ndarray, density: np.ndarray, f_i: np.ndarray,
-            rng: np.random.Generator) -> np.ndarray:
-    """:func:`choose_leader` on a non-empty front whose grid density is known (the swarm's archive is the same
-    front for every particle of an iteration)."""
-    if np.all(np.isfinite(f_i)):
-        dom = np.all(front_f <= f_i, axis=1) & np.any(front_f < f_i, axis=1)   # 001 Eq. (14)-(16)
-    else:
-        dom = np.ones(len(front_f), dtype=bool)
-    cand = np.flatnonzero(dom) if np.any(dom) else np.arange(len(front_f))
-    dens = density[cand]
-    best = cand[dens == dens.min()]
-    return front_x[int(best[int(rng.integers(len(best)))])]
+def _dominators(front_f: np.ndarray, F: np.ndarray) -> list[list[bool]]:
+    """Per row of ``F``: which front members dominate it (001 Eq. 14-16), all of them for a row that is not
+    finite (an infeasible particle follows the whole front)."""
+    dom = (np.logical_and.reduce(front_f[None, :, :] <= F[:, None, :], axis=2)
+           & np.logical_or.reduce(front_f[None, :, :] < F[:, None, :], axis=2))
+    dom[~np.logical_and.reduce(np.isfinite(F), axis=1)] = True
+    return dom.tolist()
+
+
+def _leader(dominators: list[bool], density: list[int], rng: np.random.Generator) -> int:
+    """The filtering strategy's pick (001 Sec. 4.2.2): among the dominators (everyone when none dominates), one
+    of those in the least crowded grid cell, drawn from the run's generator; plain lists, one particle at a time."""
+    cand = [m for m, d in enumerate(dominators) if d] or range(len(dominators))
+    low = min(density[m] for m in cand)
+    best = [m for m in cand if density[m] == low]
+    return best[int(rng.integers(len(best)))]
 
 
 def pso_pareto(
@@ -149,17 +154,21 @@ def pso_pareto(
         callback(snap)
     for k in range(iterations):
         c = c_max - k * (c_max - c_min) / iterations                      # 001 Eq. (20)
-        V_new = np.empty_like(V)
-        density = grid_density(archive.f, grid) if len(archive.f) else None
+        # Leaders and random numbers particle by particle, in the generator's order; then Eq. (18) for the swarm.
+        G, P, R = X.copy(), X.copy(), np.empty((population, 2, len(BLOCKS)))
+        if len(archive.f):
+            g_dom, g_dens = _dominators(archive.f, F), grid_density(archive.f, grid).tolist()
         for i in range(population):
-            g = None if density is None else _leader(archive.x, archive.f, density, F[i], rng)
-            p = choose_leader(personal[i].x, personal[i].f, F[i], rng, grid)
-            g = X[i] if g is None else g
-            p = X[i] if p is None else p
-            r = rng.random((2, len(BLOCKS)))
-            for b, (lo, hi) in enumerate(BLOCKS):
-                V_new[i, lo:hi] = (c * V[i, lo:hi] + c1 * r[0, b] * (p[lo:hi] - X[i, lo:hi])
-                                   + c2 * r[1, b] * (g[lo:hi] - X[i, lo:hi]))   # 001 Eq. (18)
+            if len(archive.f):
+                G[i] = archive.x[_leader(g_dom[i], g_dens, rng)]
+            own = personal[i]
+            if len(own.f):
+                P[i] = own.x[_leader(_dominators(own.f, F[i:i + 1])[0], grid_density(own.f, grid).tolist(), rng)]
+            R[i] = rng.random((2, len(BLOCKS)))
+        V_new = np.empty_like(V)
+        for b, (lo, hi) in enumerate(BLOCKS):
+            V_new[:, lo:hi] = (c * V[:, lo:hi] + (c1 * R[:, 0, b])[:, None] * (P[:, lo:hi] - X[:, lo:hi])
+                               + (c2 * R[:, 1, b])[:, None] * (G[:, lo:hi] - X[:, lo:hi]))   # 001 Eq. (18)
         X_new = project_blocks(X + V_new)                                 # 001 Eq. (19), kept on the simplices
         V = X_new - X
         X = X_new
