@@ -26,6 +26,8 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from twin.errors import UserError
 
 _DEEP = "__deep_hook__"
@@ -93,7 +95,7 @@ class Context:
             raw[name] = {k: getattr(obj, k) for k in part.keys if k not in part.shallow and k not in part.refs}
             if part.deep:
                 raw[name][_DEEP] = part.save(obj)
-        data = copy.deepcopy(raw, self._memo())
+        data = fast_copy(raw, self._memo())
         # Any other hook's result is the snapshot's own already (a fresh copy): it is not copied again.
         hooks = {name: part.save(obj) for name, (obj, part) in self.parts.items()
                  if part.save is not None and not part.deep}
@@ -115,7 +117,7 @@ class Context:
         memo = {id(src): own for src, own in zip(snap.shared, self.shared, strict=True)}
         for name, (obj, _) in self.parts.items():
             memo[id(snap.parts[name])] = obj
-        data = copy.deepcopy(snap.data, memo)
+        data = fast_copy(snap.data, memo)
         for name, (obj, part) in self.parts.items():
             values = data[name]
             deep = values.pop(_DEEP, None)
@@ -125,6 +127,39 @@ class Context:
                 setattr(obj, k, list(v) if k in part.shallow else v)
             if part.load is not None:
                 part.load(obj, deep if part.deep else snap.hooks.get(name))  # a load never changes saved state
+
+
+_ATOMIC = frozenset({int, float, bool, str, bytes, type(None), complex, range, type})
+_MISSING = object()
+
+
+def fast_copy(v: Any, memo: dict[int, Any]) -> Any:
+    """``copy.deepcopy(v, memo)`` for the run's state, faster where it is plain data: numbers and strings as
+    they are, lists, dicts, tuples, sets and numpy arrays copied here (through ``memo``, so what two parts
+    share stays shared), anything else by ``copy.deepcopy`` with the same memo."""
+    t = type(v)
+    if t in _ATOMIC:
+        return v
+    i = id(v)
+    y = memo.get(i, _MISSING)
+    if y is not _MISSING:
+        return y
+    if t is dict:
+        y = {k: fast_copy(x, memo) for k, x in v.items()}
+    elif t is list:
+        y = [fast_copy(x, memo) for x in v]
+    elif t is tuple:
+        y = tuple(fast_copy(x, memo) for x in v)
+        if all(a is b for a, b in zip(y, v, strict=True)):
+            y = v
+    elif t is set or t is frozenset:
+        y = t(fast_copy(x, memo) for x in v)
+    elif t is np.ndarray:
+        y = v.copy()
+    else:
+        return copy.deepcopy(v, memo)
+    memo[i] = y
+    return y
 
 
 def fields_of(obj: Any, *, exclude: Iterable[str] = ()) -> tuple[str, ...]:
