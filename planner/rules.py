@@ -391,10 +391,10 @@ class RuleTables:
 
 
 # Memoised :meth:`RuleTables.available` answers per product.
-MEMO_SIZE = 20_000
+MEMO_SIZE = 8192
 
 _TABLES: dict[int, tuple[Product, RuleTables | None]] = {}
-_TABLES_MAX = 256
+_TABLES_MAX = 64
 
 
 def tables(product: Product) -> RuleTables | None:

@@ -1,6 +1,10 @@
 """Kinematic evaluator speed: whole episodes per second, per planner and scenario.
 
-    python -m benchmarks.bench_evaluator [--repeat N] [--json]
+    python -m twin.perf.evaluator [--repeat N] [--json]
+
+The episodes of one product share what the evaluator memoises on the product (the rule book's answers per
+cell state, the safety index per timeline, ``planner.rules.tables``), as a weight search's episodes do: the
+figures are those of a warm process, the first episode pays for the tables.
 """
 
 from __future__ import annotations
