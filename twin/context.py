@@ -107,7 +107,8 @@ class Context:
         return Snapshot(n, t_s, round_no, data, {name: obj for name, (obj, _) in self.parts.items()},
                         list(self.shared), refs, hooks)
 
-    def restore(self, snap: Snapshot) -> None:
+    def restore(self, snap: Snapshot, skip: tuple[str, ...] = ()) -> None:
+        """Put every part back as ``snap`` has it (but the ``skip`` parts, left as they are)."""
         if set(snap.data) != set(self.parts):
             missing = sorted(set(snap.data) ^ set(self.parts))
             raise ForkError(f"snapshot does not fit this run: parts {', '.join(missing)} differ")
@@ -117,8 +118,10 @@ class Context:
         memo = {id(src): own for src, own in zip(snap.shared, self.shared, strict=True)}
         for name, (obj, _) in self.parts.items():
             memo[id(snap.parts[name])] = obj
-        data = fast_copy(snap.data, memo)
+        data = fast_copy({n: d for n, d in snap.data.items() if n not in skip}, memo)
         for name, (obj, part) in self.parts.items():
+            if name in skip:
+                continue
             values = data[name]
             deep = values.pop(_DEEP, None)
             for k, v in values.items():
@@ -306,7 +309,7 @@ def twin_context(twin) -> Context:
     product = twin.product
     ctx.share([twin.scenario, twin.cfg, product, product.cell, *product.tasks, twin.robot.kin, twin.robot.cell.model,
                *([twin.predictor] if twin.predictor is not None else [])])
-    ctx.add("master", twin, Part(keys=("n", "_executed", "_skips")))
+    ctx.add("master", twin, Part(keys=("n", "_executed", "_skips", "_begun")))
     ctx.add("rng", twin.rng, Part(save=_save_rng, load=_load_rng))
     ctx.add("ledger", twin.state, Part(keys=fields_of(twin.state, exclude=("product",))))
     m = twin.metrics

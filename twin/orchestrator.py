@@ -76,7 +76,7 @@ from twin.components.safety import SafetyComponent
 from twin.components.screwdriver import EmulatorUnavailable, ScrewdriverLink, TwinError
 from twin.components.state import Active, RunState
 from twin.config import TwinConfig  # noqa: F401 - re-exported: the twin's configuration
-from twin.context import Context, Snapshot
+from twin.context import Context, ForkError, Snapshot
 from twin.metrics import WALL_CLOCK_KEYS, RunMetrics, deterministic_view
 from twin.safety import SafetyMonitor, SSMConfig  # noqa: F401
 from twin.scenario import Scenario
@@ -162,7 +162,16 @@ class Twin:
         self.round_snapshot: Snapshot | None = None
         self._context: Context | None = None  # built at the first snapshot
         self.prefix: tuple = ()
-        self._branch: Twin | None = None  # the reused branch twin of this run's what-ifs (branch_twin)  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
+        self._branch: Twin | None = None  # the reused branch twin of this run's what-ifs (branch_twin)
+        self.keep_open = False  # a finished run keeps its FMU and buses for rearm (sweeps, what-if)
+        self._closed = False
+        self._summary: dict[str, Any] | None = None
+        self._disk_full: OSError | None = None
+        self.can_log = None
+        self._stop_signal: int | None = None  # a SIGINT/SIGTERM deferred to the next check (_interrupts_deferred)
+        self._raise_now = False
+        self._cpu0: float | None = None
+        self.cpu_s = 0.0  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
         self.state = RunState.start(self.product, config.failure_cap)
         self.robot.safety = self.safety
         self.liveness = Liveness(self.state, self.human, self.robot, self.safety, timeout_s=config.watchdog_s,
@@ -216,22 +225,20 @@ class Twin:
         Raises:
             ForkError: a part cannot be saved (a planner without ``snapshot``, a human without FMU state).
         """
+        return self._ctx().snapshot(self.n, _clock(self.n, self.h), self.state.round)
+
+    def _ctx(self) -> Context:
         if self._context is None:
             from twin.context import twin_context
 
             self._context = twin_context(self)
-        return self._context.snapshot(self.n, _clock(self.n, self.h), self.state.round)
+        return self._context
 
     def restore(self, snap: Snapshot) -> None:
         """Put the run back where ``snap`` was taken (from this twin or one built from the same scenario and
         configuration); it then goes on exactly as the source did. The recorder is not rewound: what was
         written stays written."""
-        if self._context is None:
-            from twin.context import twin_context
-
-            self._context = twin_context(self)
-        self._context.restore(snap)
-        self._begun = True
+        self._ctx().restore(snap)
         self.forced.clear()
         self.pause_at_round = self.pause_at_step = None
 
@@ -267,19 +274,13 @@ class Twin:
     def use_planner(self, planner_id: str, params: dict[str, Any]) -> None:
         """Decide from now on with another planner (a what-if's branch): it is reset on the product and hears
         the outcomes so far, as it would have, in their order."""
-        p = make_planner(planner_id)
-        pcfg = {"seed": self.cfg.seed, "predictor": self.cfg.predictor, **params}
-        if self.predictor is not None:
-            pcfg["predictor_instance"] = self.predictor
-        p.reset(self.product, pcfg)
+        self._install_planner(planner_id, params)
+        p = self.planner
         for a in self.metrics.assignments:
             if a["outcome"] == "done":
                 p.observe(PlannerTaskDone(a["task"], a["worker"], a["end_s"]))
             else:
                 p.observe(PlannerTaskFailed(a["task"], a["worker"], a["end_s"], a.get("reason", "failed")))
-        self.planner = self.rounds.planner = p
-        self.rounds.planner_id = planner_id
-        self._context = None  # the planner part is another object now
 
     def remaining_estimate(self) -> float:
         """A kinematic estimate of the time the tasks not yet done still need (s): each at its faster able
@@ -296,8 +297,61 @@ class Twin:
         return left / (2.0 if cell.mode == "parallel" else 1.0)
 
     def close(self) -> None:
-        """Release the FMU and the buses of a twin that will not run to its end (a branch rolled forward)."""
+        """Release the FMU and the buses (and the branch twin of this run's what-ifs); the twin is done."""
+        if self._branch is not None:
+            self._branch.close()
+            self._branch = None
         self._release()
+        self._closed = True
+
+    def rearm(self, snap: Snapshot, *, out_dir: Path | None = None, run_id: str | None = None,
+              sinks: list[Any] | None = None, prefix: tuple = (), planner: str | None = None,
+              planner_config: dict[str, Any] | None = None, logging: bool | None = None,
+              rerun: bool | None = None) -> Twin:
+        """Make this twin (kept open: ``keep_open``) run again from ``snap``, one of its own snapshots -- the one
+        taken before its first step for the next episode of a sweep, a fork point for a what-if's branch --
+        instead of building another. It records afresh (``out_dir``, ``sinks``, ``prefix``); ``planner`` decides
+        instead of the snapshot's planner, reset as a new twin would reset it; ``logging``/``rerun`` change what
+        is written. The run then is the one a newly built twin would give (tests/twin/test_fork.py)."""
+        if self._closed:
+            raise ForkError("rearm: the twin was closed (its FMU and buses are released)")
+        self.cfg = replace(self.cfg, logging=self.cfg.logging if logging is None else logging,
+                           rerun=self.cfg.rerun if rerun is None else rerun)
+        if planner is not None:
+            self._ctx().restore(snap, skip=("planner",))
+            self._install_planner(planner, planner_config or {})
+        else:
+            self._ctx().restore(snap)
+        self.forced.clear()
+        self.pause_at_round = self.pause_at_step = None
+        self.round_snapshot = None
+        self._summary = self._disk_full = None
+        self.recorder = self.recording.recorder = None
+        self.can_log = None
+        self.out_dir = Path(out_dir) if out_dir else None
+        self.run_id = run_id or self.run_id
+        self._extra_sinks = self.recording.extra_sinks = list(sinks or [])
+        self.prefix = tuple(prefix)
+        self.setup_s = 0.0
+        return self
+
+    def _install_planner(self, planner_id: str, params: dict[str, Any]) -> None:
+        """A new planner, reset as the constructor resets one (seed, predictor, its configuration)."""
+        p = make_planner(planner_id)
+        pcfg = {"seed": self.cfg.seed, "predictor": self.cfg.predictor, **params}
+        if self.predictor is not None:
+            pcfg["predictor_instance"] = self.predictor
+        p.reset(self.product, pcfg)
+        self.cfg = replace(self.cfg, planner=planner_id, planner_config=dict(params))
+        self.planner = self.rounds.planner = p
+        self.rounds.planner_id = self.metrics.planner = planner_id
+        self._context = None  # the planner part is another object now
+        self._wants_twin = callable(getattr(p, "attach_twin", None))
+        self.keep_round_snapshot = self._wants_twin
+        if self._wants_twin:
+            from twin.whatif import BranchOffer
+
+            p.attach_twin(BranchOffer(self))
 
     # -- wiring -------------------------------------------------------------------------
     def _wire(self):
@@ -355,7 +409,7 @@ class Twin:
                 "sr1": c.sr1, "sr2": c.sr2, "comfort_distance": c.comfort_distance, "seed": int(self.cfg.seed),
                 **self.scenario.operator.fmu_parameters(c),
             })
-        record = getattr(self.cfg, "record_body", None)
+        record = self.cfg.record_body
         return shadow.RecordingHuman(human, record) if record else human  # --record-body FILE.csv
 
     def _make_predictor(self):
@@ -425,7 +479,7 @@ class Twin:
                 raise
         with signals_held():
             summary = self._finish(wall0, interrupted, reason)
-        if getattr(self, "_disk_full", None) is not None:
+        if self._disk_full is not None:
             raise DiskFull(f"disk full while closing the logs ({self._disk_full.strerror or self._disk_full}); what "
                            "was written stays readable, the summary is marked incomplete")
         return summary
@@ -435,7 +489,7 @@ class Twin:
         """SIGINT/SIGTERM while the logs open and during the loop take effect at the next check
         (:meth:`check_interrupt`: after the logs are open, every macro step), never inside a write: a
         KeyboardInterrupt raised in the middle of the MCAP header or of a record would cut it in half."""
-        self._stop_signal: int | None = None
+        self._stop_signal = None
         self._raise_now = False
         if threading.current_thread() is not threading.main_thread():
             yield
@@ -455,7 +509,7 @@ class Twin:
 
     def check_interrupt(self) -> None:
         """Raise the deferred interrupt, at a point where nothing is half written (the loop, a supervisor's wait)."""
-        if getattr(self, "_stop_signal", None) is not None:
+        if self._stop_signal is not None:
             raise KeyboardInterrupt
 
 
@@ -904,10 +958,10 @@ class Twin:
             return 120.0
 
     def _finish(self, wall0: float, interrupted: bool, reason: str) -> dict[str, Any]:
-        if getattr(self, "_summary", None) is not None:
+        if self._summary is not None:
             return self._summary
         wall = time.perf_counter() - wall0
-        self.cpu_s = time.process_time() - getattr(self, "_cpu0", time.process_time())
+        self.cpu_s = time.process_time() - (time.process_time() if self._cpu0 is None else self._cpu0)
         makespan = self.state.makespan or _clock(self.metrics.steps, self.h)
         summary = self.metrics.summary(
             makespan=makespan, protective_stops=self.monitor.stops,
@@ -944,17 +998,15 @@ class Twin:
                 summary["end_reason"] = f"incomplete: disk full while closing the logs ({exc.strerror or exc})"
             self._disk_full = exc
         finally:
-            if getattr(self, "can_log", None) is not None:
+            if self.can_log is not None:
                 try:
                     self.can_log.close()
                 except OSError as exc:
                     if not is_disk_full(exc):
                         raise
                     summary["incomplete"] = True
-            self.link.close()
-            self.human.terminate()
-            if self._branch is not None:
-                self._branch.close()
+            if not self.keep_open:  # a twin kept for another run (rearm) keeps its FMU and buses
+                self.close()
             if self.out_dir is not None:
                 self._write_summary(summary)
         self._summary = summary

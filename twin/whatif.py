@@ -239,13 +239,11 @@ def execute(req: Request, progress=None) -> dict[str, Any]:
 
     Returns the report (``report.json``'s content). Raises WhatIfError (one line) for a replay that differs
     from its recording before the fork, or a forced assignment the rule book refuses there."""
-    from twin.orchestrator import Forced, Twin
+    from twin.orchestrator import Twin
     from twin.recorder.memory import MemorySink
 
-    rec, out, at_round, at_time = req.recording, req.out, req.at_round, req.at_time
-    forced, planner, params, rerun = req.forced, req.planner, req.params, req.rerun
-    scenario, cfg = rec.scenario, rec.config
-    recorded = rec.summary
+    rec, at_round, at_time, forced = req.recording, req.at_round, req.at_time, req.forced
+    scenario, cfg, recorded = rec.scenario, rec.config, rec.summary
     memory = MemorySink()
     base = Twin(scenario, replace(cfg, logging=False), None, run_id=rec.run_id, sinks=[memory])
     if at_round is not None:
@@ -270,6 +268,20 @@ def execute(req: Request, progress=None) -> dict[str, Any]:
         fork["prefix"] = memory.mark()
         _check_assign(tw, forced)
 
+    base.keep_open = True  # the branch reuses it, restored to the fork (reset by restore)
+    try:
+        return _branch(req, base, memory, fork, progress, on_pause)
+    finally:
+        base.close()
+
+
+def _branch(req: Request, base, memory, fork: dict[str, Any], progress, on_pause) -> dict[str, Any]:
+    from twin.orchestrator import Forced
+    from twin.recorder.memory import MemorySink
+
+    rec, out, at_round, at_time = req.recording, req.out, req.at_round, req.at_time
+    forced, planner, params, rerun = req.forced, req.planner, req.params, req.rerun
+    scenario, cfg, recorded = rec.scenario, rec.config, rec.summary
     base_summary = base.run(progress=progress, on_pause=on_pause)
     if base_summary["interrupted"]:
         raise KeyboardInterrupt
@@ -279,10 +291,10 @@ def execute(req: Request, progress=None) -> dict[str, Any]:
     base_k = kpis(base_summary)
     base_diff = replay_difference(base, recorded)
     branch_dir = out / "branch"
-    branch_cfg = replace(cfg, logging=True, rerun=rerun and cfg.rerun)
     branch_memory = MemorySink()
-    branch = base.fork(fork["snapshot"], out_dir=branch_dir, config=branch_cfg, sinks=[branch_memory],
-                       prefix=fork["prefix"], run_id=rec.run_id if not (forced or planner) else f"{rec.run_id}-whatif")
+    branch = base.rearm(fork["snapshot"], out_dir=branch_dir, sinks=[branch_memory], prefix=fork["prefix"],
+                        run_id=rec.run_id if not (forced or planner) else f"{rec.run_id}-whatif", logging=True,
+                        rerun=rerun and cfg.rerun)
     if planner is not None:
         branch.use_planner(planner, params or {})
     if forced:

@@ -104,3 +104,58 @@ def test_a_snapshot_of_another_scenario_does_not_fit(tmp_path):
     finally:
         a.close()
         b.close()
+
+
+def test_reset_by_restore_gives_the_runs_a_new_twin_gives(tmp_path):
+    """One twin built once, its snapshot before the first step restored for each next episode (a sweep's
+    scenario and seed with several planners): the same summaries and the same logs as newly built twins."""
+    sc, cfg = resolve("hdd", planner="greedy-v1", rerun=False)
+    tw = Twin(sc, cfg, tmp_path / "a0", run_id="e")
+    tw.keep_open = True
+    initial = tw.snapshot()
+    try:
+        runs = [("greedy-v1", tw.run())]
+        for k, planner in enumerate(("rhc-v1", "greedy-v1", "rhc-v1"), 1):
+            tw.rearm(initial, out_dir=tmp_path / f"a{k}", run_id="e", planner=planner)
+            runs.append((planner, tw.run()))
+    finally:
+        tw.close()
+    for k, (planner, got) in enumerate(runs):
+        sc, cfg = resolve("hdd", planner=planner, rerun=False)
+        fresh = Twin(sc, cfg, tmp_path / f"b{k}", run_id="e").run()
+        assert deterministic_view(got) == deterministic_view(fresh), (k, planner)
+        assert topic_hashes(tmp_path / f"a{k}" / "run.mcap") == topic_hashes(tmp_path / f"b{k}" / "run.mcap"), k
+
+
+def test_a_closed_twin_cannot_be_rearmed():
+    tw = Twin(*resolve("toybox", logging=False, rerun=False))
+    snap = tw.snapshot()
+    tw.run()  # not kept open: it closes at the end
+    with pytest.raises(ForkError, match="closed"):
+        tw.rearm(snap)
+
+
+def test_a_sweep_worker_reuses_its_twin_across_planners(tmp_path):
+    from twin.experiment.episode import KEPT, run_episode
+    from twin.experiment.sweep import Episode
+
+    def episode(planner, out):
+        return Episode(id=f"toybox_{planner}_s0", engine="twin", scenario="toybox", scenario_ref="toybox",
+                       planner=planner, seed=0, params={}, mcap=False, rerun=False, max_sim_time=600.0,
+                       failures=False, out_dir=str(out)).to_dict()
+
+    KEPT.release()
+    try:
+        assert run_episode(episode("greedy-v1", tmp_path / "a"))["status"] == "done"
+        first = KEPT.twin
+        assert run_episode(episode("rhc-v1", tmp_path / "b"))["status"] == "done"
+        assert KEPT.twin is first  # restored, not rebuilt
+    finally:
+        KEPT.release()
+    import json
+
+    got = json.loads((tmp_path / "b" / "summary.json").read_text())
+    sc, cfg = resolve("toybox", planner="rhc-v1", logging=False, rerun=False)
+    fresh = Twin(sc, cfg, run_id="toybox_rhc-v1_s0").run()
+    assert deterministic_view({k: v for k, v in got.items() if k not in ("episode", "engine")}) == \
+        deterministic_view(fresh)

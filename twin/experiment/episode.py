@@ -15,6 +15,7 @@ leaves an unfinished episode, which a later run of the sweep repeats.
 
 from __future__ import annotations
 
+import atexit
 import json
 import math
 import os
@@ -96,11 +97,71 @@ def _run_twin(ep: Episode) -> dict[str, Any]:
                       logging=ep.mcap, rerun=ep.mcap and ep.rerun, max_sim_time=ep.max_sim_time)
     out = Path(ep.out_dir)
     (out / SUMMARY).unlink(missing_ok=True)  # a stale summary must never mark a half-run episode finished
-    twin = Twin(sc, cfg, out_dir=out, run_id=ep.id)
     policy = ep.params.get("supervisor", "none")
-    summary = twin.run() if policy == "none" else _run_supervised(twin, policy)
+    if policy != "none":
+        return dict(_run_supervised(Twin(sc, cfg, out_dir=out, run_id=ep.id), policy))
+    twin = KEPT.take(sc, cfg, out, ep.id)
+    try:
+        summary = twin.run()
+    except BaseException:
+        twin.close()
+        raise
+    KEPT.keep(twin, summary)
     # The twin wrote its own summary.json; the sweep's, with the episode block, replaces it below.
     return dict(summary)
+
+
+class KeptTwin:
+    """Reset by restore: the worker keeps the twin of its last episode and, when the next one is the same
+    scenario and configuration but for the planner, restores the snapshot taken before its first step instead
+    of building another (Twin.rearm; the results are a new twin's, tests/twin/test_fork.py). One twin per
+    worker process, released at exit."""
+
+    def __init__(self) -> None:
+        self.twin = None
+        self.key: tuple | None = None
+        self.initial = None
+
+    @staticmethod
+    def _key(sc, cfg) -> tuple:
+        from dataclasses import asdict, replace
+
+        same = replace(cfg, planner="", planner_config={})
+        return (str(sc.path), json.dumps(sc.raw, sort_keys=True), json.dumps(asdict(same), sort_keys=True,
+                                                                                default=str))
+
+    def take(self, sc, cfg, out: Path, run_id: str):
+        from twin.orchestrator import Twin
+
+        key = self._key(sc, cfg)
+        if self.twin is not None and key == self.key:
+            twin, self.twin = self.twin, None
+            return twin.rearm(self.initial, out_dir=out, run_id=run_id, planner=cfg.planner,
+                              planner_config=dict(cfg.planner_config))
+        self.release()
+        twin = Twin(sc, cfg, out_dir=out, run_id=run_id)
+        twin.keep_open = True
+        self.key, self.initial = key, twin.snapshot()
+        return twin
+
+    def keep(self, twin, summary: dict[str, Any]) -> None:
+        """Keep a twin that ended cleanly; close one that did not (an interrupt, an error, a full disk)."""
+        clean = not summary.get("interrupted") and not str(summary.get("end_reason", "")).startswith(
+            ("error", "incomplete"))
+        if clean:
+            self.twin = twin
+        else:
+            twin.close()
+            self.key = self.initial = None
+
+    def release(self) -> None:
+        if self.twin is not None:
+            self.twin.close()
+        self.twin = self.key = self.initial = None
+
+
+KEPT = KeptTwin()
+atexit.register(KEPT.release)
 
 
 def _run_supervised(twin, policy_path: str) -> dict[str, Any]:
