@@ -158,6 +158,10 @@ def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, sce
     say("bare mj_step")
     # Bare lock-step physics of the whole run: every 2 ms step of the simulated time the twin covered.
     bare = _bare_mj_step(scenario, full["sim_s"])
+    say("what-if: snapshot + restore, a branch against bare physics")
+    from twin.perf.whatif import bench_whatif
+
+    res["whatif"] = bench_whatif(scenario, planner)
     res["planner"] = planner
     res["twin"] = {
         "full_logging": full, "mcap_only": mcap_only, "no_logging": bare_twin, "bare_mj_step": bare,
@@ -240,6 +244,12 @@ def table_rows(res: dict[str, Any]) -> list[tuple[str, str, str]]:
                      f"{ls['ratio_nolog_to_bare']:.2f} / {ls['ratio_full_to_bare']:.2f}"))
         rows.append(("event-driven over lock-step, no logging / full", f"{ls['speedup_nolog']:.2f}x / "
                      f"{ls['speedup_full']:.2f}x", "-"))
+    wi = res.get("whatif")
+    if wi:
+        rows.append(("what-if: snapshot + restore of the whole twin (fork_ms)",
+                     f"{wi['fork_ms']:.3f} ms ({wi['snapshot_ms']:.3f} + {wi['restore_ms']:.3f})", "-"))
+        rows.append(("what-if: a branch, recording off, against bare physics of its span (branch_ratio)",
+                     f"{wi['branch_rtf']:.0f}x real time", f"{wi['branch_ratio']:.2f}"))
     work = tw.get("work")
     if work:
         e, lk = work["event_driven"], work["lockstep"]
