@@ -7,7 +7,7 @@ FMU := fmus/build/human_motion.fmu
 FMU_SRC := $(wildcard fmus/human_motion/*.c fmus/human_motion/*.h fmus/human_motion/*.xml)
 export XDG_CONFIG_HOME ?= $(CURDIR)/.venv/xdg
 
-.PHONY: setup run test lint bench soak equivalence fmu clean constraints fuzz
+.PHONY: setup run test lint bench soak soak-lookahead equivalence fmu clean constraints fuzz
 
 setup: $(STAMP) $(if $(wildcard fmus/build.py),$(FMU))
 
@@ -52,6 +52,10 @@ bench: setup
 SOAK_ARGS ?= --products 200 --seeds 2 --twin-products 30 -j 2
 soak: setup
 	$(BIN)/python benchmarks/soak.py $(SOAK_ARGS)
+
+# lookahead-v1 against rhc-v1 and greedy-v1 in the twin on 30 generated products (long: tens of minutes).
+soak-lookahead: setup
+	$(BIN)/python benchmarks/lookahead_soak.py $(SOAK_ARGS)
 
 # The event-driven master against --lockstep on every shipped scenario with greedy-v1 and rhc-v1 (a table).
 equivalence: setup

@@ -42,7 +42,7 @@ class LookaheadPlanner(PlannerBase):
     config_keys = (
         Key("base", "str", "rhc-v1", help="the planner whose top-k decisions are tried (its state is this one's)"),
         Key("k", "int", 3, 1, 8, "candidate decisions per round"),
-        Key("horizon_s", "float", 60.0, 0.1, 3600.0, "simulated seconds each branch is rolled forward"),
+        Key("horizon_s", "float", 30.0, 0.1, 3600.0, "simulated seconds each branch is rolled forward"),
         Key("stop_penalty_s", "float", 10.0, 0.0, 1000.0, "seconds charged per protective stop in a branch"),
         Key("stop_time_weight", "float", 1.0, 0.0, 100.0, "seconds charged per second in stop"),
         Key("violation_penalty_s", "float", 5.0, 0.0, 1000.0, "seconds charged per safety violation"),
@@ -62,7 +62,7 @@ class LookaheadPlanner(PlannerBase):
         if self.base_id == self.id:
             raise PlannerError("lookahead-v1: config.base: cannot be lookahead-v1 itself")
         self.k = int(c.get("k", 3))
-        self.horizon_s = float(c.get("horizon_s", 60.0))
+        self.horizon_s = float(c.get("horizon_s", 30.0))
         self.penalties = (float(c.get("stop_penalty_s", 10.0)), float(c.get("stop_time_weight", 1.0)),
                           float(c.get("violation_penalty_s", 5.0)))
         self.base = make(self.base_id)
