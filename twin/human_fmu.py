@@ -27,6 +27,7 @@ import shutil
 import weakref
 import zipfile
 from collections.abc import Mapping
+from enum import IntEnum
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -160,6 +161,24 @@ ANTHROPOMETRY_NAMES = (
     "reach_max",
     "reach_min",
 )
+
+
+class Command(IntEnum):
+    """The FMU's ``command`` input (fmus/README.md): what the operator is told to do."""
+
+    STAND_BY = 0  # no new order
+    WORK = 1  # go to the target and work on it (a rising edge starts a task)
+    RETREAT = 2  # move to the stand-by point
+    STEP_ASIDE = 3  # go to the target and rest there: no work, not counted
+
+
+class Phase(IntEnum):
+    """The FMU's ``state`` output (fmus/README.md, 001 Table 1): the hand's phase."""
+
+    IDLE = 0  # at a stand-by point
+    MOVING = 1  # reaching, retreating or stepping aside
+    WORKING = 2
+    DRIFTING = 3  # to stand-by after a task
 
 
 class HumanFMUError(RuntimeError):

@@ -32,7 +32,7 @@ from hrc_errors import UserError
 from planner.predictor.base import COMFORT_DISTANCE, sector_of, standby_hint  # standby_hint: the twin's, re-exported
 from planner.predictor.image import Window, hand_window, render
 from planner.predictor.rule import rule_direction
-from twin.human_fmu import HumanFMU, HumanFMUError
+from twin.human_fmu import Command, HumanFMU, HumanFMUError
 
 STEP = 0.05           # s, FMU communication step
 DATA_HAND_SPEED = 2.0  # m/s, only shortens the reach
@@ -136,7 +136,7 @@ class FMUHuman:
         count0 = self.fmu.outputs().standby_count
         self.fmu.set_inputs(robot_x=robot[0], robot_y=robot[1], robot_z=robot[2], hint_x=hint[0], hint_y=hint[1],
                             condition=0, work_time=DATA_WORK_TIME, target_x=target[0], target_y=target[1],
-                            target_z=target[2], command=1)
+                            target_z=target[2], command=Command.WORK)
         for _ in range(MAX_STEPS):
             self.fmu.do_step(self.n * STEP, STEP)
             self.n += 1

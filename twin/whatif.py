@@ -276,7 +276,7 @@ def execute(req: Request, progress=None) -> dict[str, Any]:
 
 
 def _branch(req: Request, base, memory, fork: dict[str, Any], progress, on_pause) -> dict[str, Any]:
-    from twin.orchestrator import Forced
+    from twin.master import Forced
     from twin.recorder.memory import MemorySink
 
     rec, out, at_round, at_time = req.recording, req.out, req.at_round, req.at_time
@@ -468,14 +468,14 @@ def branch_kpis(twin, alternatives, horizon_s: float | None = None) -> list[dict
 
 
 def _forced(alt):
-    from twin.orchestrator import Forced
+    from twin.master import Forced
 
     return Forced(tuple(alt), merge=False)
 
 
 def roll(branch, snap, horizon_s: float | None) -> dict[str, Any]:
     """Run ``branch`` (just restored to ``snap``) to the end or for ``horizon_s``; its KPIs from the fork on."""
-    from twin.orchestrator import PAUSED
+    from twin.master import PAUSED
 
     stops0, stop_steps0 = branch.monitor.stops, branch.monitor.time_in_stop_steps
     viol0, done0 = len(branch.metrics.violations), len(branch.state.done)

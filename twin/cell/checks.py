@@ -68,7 +68,7 @@ def check_operator_reach(scenario) -> list[str]:
     far along the edge as the human model allows (the FMU itself is asked: the hand sent to each task point,
     ``posture().reachable`` and ``reach_deficit``). A scenario whose human is a recorded track is not checked."""
     from planner.rules import human_may_do
-    from twin.human_fmu import HumanFMU, fmu_path
+    from twin.human_fmu import Command, HumanFMU, fmu_path
 
     op = scenario.operator
     if op.track is not None:
@@ -87,7 +87,7 @@ def check_operator_reach(scenario) -> list[str]:
         start = fmu.get_state()
         for t in tasks:
             fmu.set_state(start)
-            fmu.set_inputs(target=t.position, command=3)
+            fmu.set_inputs(target=t.position, command=Command.STEP_ASIDE)
             fmu.do_step(0.0, 120.0)
             posture = fmu.posture()
             if not posture.reachable:

@@ -15,6 +15,7 @@ from typing import Any
 
 from planner.domain import Task
 from twin.components.clock import clock, first_step_reaching
+from twin.human_fmu import Command, Phase
 
 # Long enough for any step-aside on a table to end (s): the probe of pose_for plays it to its end.
 PROBE_S = 120.0
@@ -47,7 +48,7 @@ class HumanComponent:
     def quiet(self) -> bool:
         """The hand rests (working or standing by) and no input changed since the FMU's last step."""
         out = self.out
-        return out.hand_speed_now == 0.0 and out.state in (0, 2) and self.fmu.input_version == self.inputs_seen
+        return out.hand_speed_now == 0.0 and out.state in (Phase.IDLE, Phase.WORKING) and self.fmu.input_version == self.inputs_seen
 
     def quiet_until(self) -> float | None:
         """The end of the resting phase (``next_event_s``), or ``None`` while the hand moves."""
@@ -88,14 +89,14 @@ class HumanComponent:
 
     # -- orders from the master -----------------------------------------------------------------
     def order(self, task: Task, hint: tuple[float, float]) -> None:
-        """Start ``task`` (FMU command 1); ``hint`` is 000 Case II's direction of the unfinished tasks."""
+        """Start ``task`` (Command.WORK); ``hint`` is 000 Case II's direction of the unfinished tasks."""
         p = task.position
         self.fmu.set_inputs(target_x=p[0], target_y=p[1], target_z=p[2], work_time=task.human_time,
-                            condition=1 if task.rusted else 0, hint_x=hint[0], hint_y=hint[1], command=1)
+                            condition=1 if task.rusted else 0, hint_x=hint[0], hint_y=hint[1], command=Command.WORK)
 
     def step_aside(self, point) -> None:
-        """Go to ``point`` and rest there (FMU command 3: no work, not counted)."""
-        self.fmu.set_inputs(target_x=point[0], target_y=point[1], target_z=point[2], command=3)
+        """Go to ``point`` and rest there (Command.STEP_ASIDE: no work, not counted)."""
+        self.fmu.set_inputs(target_x=point[0], target_y=point[1], target_z=point[2], command=Command.STEP_ASIDE)
 
     def pose_for(self, point) -> tuple | None:
         """How the operator would stand with the working hand stepped aside to ``point``: ``(body points (12, 6),
@@ -107,7 +108,7 @@ class HumanComponent:
         version = fmu.input_version
         snap = fmu.get_state()
         try:
-            fmu.set_inputs(target_x=float(point[0]), target_y=float(point[1]), target_z=float(point[2]), command=3)
+            fmu.set_inputs(target_x=float(point[0]), target_y=float(point[1]), target_z=float(point[2]), command=Command.STEP_ASIDE)
             fmu.do_step(self.t, PROBE_S)
             return fmu.body(), bool(fmu.posture().reachable)
         finally:
@@ -117,7 +118,7 @@ class HumanComponent:
 
     def release(self) -> None:
         """Drop the command, so the next order is a rising edge even at the same target."""
-        self.fmu.set_inputs(command=0)
+        self.fmu.set_inputs(command=Command.STAND_BY)
 
     def outputs_dict(self, out=None) -> dict[str, float]:
         return self.fmu.outputs_dict(self.out if out is None else out)

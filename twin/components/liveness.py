@@ -17,6 +17,7 @@ from planner import rules
 from twin import events as ev
 from twin import watchdog as wd
 from twin.components.clock import first_step_reaching
+from twin.components.state import EndReason
 
 
 class Liveness:
@@ -177,7 +178,7 @@ class Liveness:
         self.deadlock = {"blocker": blocker, "blocked": blocked, "reason": why}
         if parts[0] is not None:
             self.deadlock.update(human_part=parts[0], robot_link=parts[1])
-        s.stop_reason = "deadlock"
+        s.stop_reason = EndReason.DEADLOCK
 
     def who_blocks(self, sep: float, status) -> tuple[str, str, str]:
         s = self.state

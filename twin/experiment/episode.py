@@ -23,9 +23,17 @@ import time
 from pathlib import Path
 from typing import Any
 
+from twin.components.state import EndReason
 from twin.experiment.sweep import Episode
 
 SUMMARY = "summary.json"
+
+
+def _ended(summary: dict[str, Any], *kinds: EndReason) -> bool:
+    try:
+        return EndReason.of(summary.get("end_reason", "")) in kinds
+    except ValueError:
+        return False
 
 
 def read_summary(out_dir: str | Path) -> dict[str, Any] | None:
@@ -39,7 +47,7 @@ def is_finished(ep: Episode) -> bool:
     s = read_summary(ep.out_dir)
     if not isinstance(s, dict) or s.get("episode") != ep.identity():
         return False
-    if s.get("interrupted") or str(s.get("end_reason", "")).startswith("error"):
+    if s.get("interrupted") or _ended(s, EndReason.ERROR):
         return False
     return not (ep.mcap and not (Path(ep.out_dir) / "run.mcap").is_file())
 
@@ -80,7 +88,7 @@ def run_episode(spec: dict[str, Any]) -> dict[str, Any]:
     summary["episode"] = ep.identity()
     summary["engine"] = ep.engine
     _write_summary(Path(ep.out_dir), summary)
-    status = "error" if summary.get("interrupted") or str(summary.get("end_reason", "")).startswith("error") \
+    status = "error" if summary.get("interrupted") or _ended(summary, EndReason.ERROR) \
         else "done"
     return {"id": ep.id, "status": status, "wall_s": time.perf_counter() - t0,
             "error": None if status == "done" else summary.get("end_reason")}
@@ -146,8 +154,7 @@ class KeptTwin:
 
     def keep(self, twin, summary: dict[str, Any]) -> None:
         """Keep a twin that ended cleanly; close one that did not (an interrupt, an error, a full disk)."""
-        clean = not summary.get("interrupted") and not str(summary.get("end_reason", "")).startswith(
-            ("error", "incomplete"))
+        clean = not summary.get("interrupted") and not _ended(summary, EndReason.ERROR, EndReason.INCOMPLETE)
         if clean:
             self.twin = twin
         else:

@@ -167,6 +167,7 @@ def twin_rounds(seeds: int = 2, planners: tuple[str, ...] = ("greedy-v1", "rhc-v
     where rule-v1 and the FMU agree by construction.
     """
     from planner.predictor import make_predictor
+    from twin.components.ledger import TaskLedger
     from twin.config import resolve
     from twin.orchestrator import Twin
     from twin.scenario import load, shipped_names
@@ -175,17 +176,22 @@ def twin_rounds(seeds: int = 2, planners: tuple[str, ...] = ("greedy-v1", "rhc-v
         return missing
     rows: list[dict[str, Any]] = []
 
-    class ShadowTwin(Twin):
-        def _dispatch(self, a, t, predicted, predicted_dir) -> None:
-            if a.worker == "human":
-                st = self._state(t)
-                self.shadow = {k: p.predict(st, a.task, self.product).direction for k, p in self.shadows.items()}
-            super()._dispatch(a, t, predicted, predicted_dir)
+    class ShadowLedger(TaskLedger):
+        """Both predictors see each human dispatch; the stand-by the FMU then picks scores them."""
 
-        def _standby_reached(self, t, hout) -> None:
-            rows.append({"scenario": self.scenario.name, "fmu_rule": int(hout.standby_rule),
+        def dispatch(self, a, t, predicted, predicted_dir) -> None:
+            if a.worker == "human":
+                st = self.cell_state(t)
+                self.shadow = {k: p.predict(st, a.task, self.product).direction for k, p in self.shadows.items()}
+            super().dispatch(a, t, predicted, predicted_dir)
+
+        def standby_reached(self, t, hout) -> None:
+            rows.append({"scenario": self.product.name, "fmu_rule": int(hout.standby_rule),
                          "moved": int(hout.standby_direction), **self.shadow})
-            super()._standby_reached(t, hout)
+            super().standby_reached(t, hout)
+
+    class ShadowTwin(Twin):
+        LEDGER = ShadowLedger
 
     names = scenarios or tuple(shipped_names())
     for name in names:
@@ -195,7 +201,7 @@ def twin_rounds(seeds: int = 2, planners: tuple[str, ...] = ("greedy-v1", "rhc-v
                 _, cfg = resolve(sc, planner=planner, predictor="rule-v1" if planner == "rhc-v1" else "none",
                                  seed=seed, logging=False, rerun=False)
                 twin = ShadowTwin(sc, cfg)
-                twin.shadows = {k: make_predictor(k, sc.product) for k in ("rule-v1", "cnn-v1")}
+                twin.ledger.shadows = {k: make_predictor(k, sc.product) for k in ("rule-v1", "cnn-v1")}
                 twin.run()
     n = len(rows)
     acc = {k: sum(r[k] == r["moved"] for r in rows) / max(n, 1) for k in ("rule-v1", "cnn-v1")}

@@ -15,7 +15,8 @@ from typing import Any
 
 def bench_whatif(scenario: str = "hdd", planner: str = "greedy-v1", repeats: int = 200) -> dict[str, Any]:
     from twin.config import resolve
-    from twin.orchestrator import PAUSED, Twin
+    from twin.master import PAUSED
+    from twin.orchestrator import Twin
 
     sc, cfg = resolve(scenario, planner=planner, logging=False, rerun=False)
     probe = Twin(sc, cfg).run()
