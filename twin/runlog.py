@@ -61,29 +61,7 @@ class RunLogs:
         (self.out_dir / "summary.json").write_text(placeholder + " " * (self.SUMMARY_RESERVE - len(placeholder)))
 
     def _write_summary(self, summary: dict[str, Any]) -> None:
-        """summary.json via a temporary file; on a full disk, a compact summary in the reserved room."""
-        from twin.runfolder import is_disk_full
-
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        final = self.out_dir / "summary.json"
-        tmp = self.out_dir / "summary.json.tmp"
-        try:
-            tmp.write_text(json.dumps(summary, indent=2, sort_keys=False))
-            tmp.replace(final)
-            return
-        except OSError as exc:
-            tmp.unlink(missing_ok=True)
-            if not (is_disk_full(exc) and final.exists()):
-                raise
-        compact = {k: v for k, v in summary.items() if not isinstance(v, (list, dict))}
-        compact["incomplete"] = True
-        text = json.dumps(compact).encode()
-        if len(text) > final.stat().st_size:
-            text = json.dumps({k: summary.get(k) for k in ("run_id", "scenario", "planner", "seed", "end_reason")}
-                              | {"incomplete": True, "finished": False}).encode()
-        with final.open("r+b") as fh:  # overwrites blocks it already holds: no new space needed
-            fh.write(text)
-            fh.truncate(len(text))
+        write_summary(self.out_dir, summary)
 
     def metadata(self) -> dict[str, dict[str, Any]]:
         cfg = asdict(self.cfg)
@@ -132,3 +110,33 @@ def _content_hash(scenario: Scenario) -> str:
     except OSError:
         data = json.dumps(scenario.raw, sort_keys=True).encode()
     return hashlib.sha256(data).hexdigest()
+
+
+def write_summary(out_dir: Path, summary: dict[str, Any], default=None) -> None:
+    """``out_dir/summary.json`` via a temporary file (a reader never sees half of it); on a full disk, a compact
+    summary in the room a run reserved at its start. The one writer of summaries: runs and sweep episodes."""
+    import os
+
+    from twin.runfolder import is_disk_full
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    final = out_dir / "summary.json"
+    tmp = out_dir / f"summary.json.tmp.{os.getpid()}"
+    try:
+        tmp.write_text(json.dumps(summary, indent=2, sort_keys=False, default=default))
+        tmp.replace(final)
+        return
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if not (is_disk_full(exc) and final.exists()):
+            raise
+    compact = {k: v for k, v in summary.items() if not isinstance(v, (list, dict))}
+    compact["incomplete"] = True
+    text = json.dumps(compact, default=default).encode()
+    if len(text) > final.stat().st_size:
+        text = json.dumps({k: summary.get(k) for k in ("run_id", "scenario", "planner", "seed", "end_reason")}
+                          | {"incomplete": True, "finished": False}).encode()
+    with final.open("r+b") as fh:  # overwrites blocks it already holds: no new space needed
+        fh.write(text)
+        fh.truncate(len(text))

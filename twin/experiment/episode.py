@@ -18,7 +18,6 @@ from __future__ import annotations
 import atexit
 import json
 import math
-import os
 import time
 from pathlib import Path
 from typing import Any
@@ -53,10 +52,9 @@ def is_finished(ep: Episode) -> bool:
 
 
 def _write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir / f"{SUMMARY}.tmp.{os.getpid()}"
-    tmp.write_text(json.dumps(summary, indent=2, default=_finite))
-    tmp.replace(out_dir / SUMMARY)
+    from twin.runlog import write_summary
+
+    write_summary(out_dir, summary, default=_finite)
 
 
 def _finite(o: Any) -> Any:
