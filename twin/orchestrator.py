@@ -141,7 +141,7 @@ class Twin(Master, RunLogs):
             self._release()  # a misfit component leaves no open bus or FMU behind either
             raise
         if self._wants_twin:
-            from twin.whatif import BranchOffer
+            from twin.branch import BranchOffer
 
             self.planner.attach_twin(BranchOffer(self))
             self.keep_round_snapshot = True  # its rounds fork the run from the snapshot before them
@@ -217,7 +217,7 @@ class Twin(Master, RunLogs):
 
     def branch_twin(self, snap: Snapshot) -> Twin:
         """One branch twin, built at the first what-if of this run and restored for every later one
-        (twin.whatif.branch_kpis): recording off, the planner's base where it looks ahead."""
+        (twin.branch.branch_kpis): recording off, the planner's base where it looks ahead."""
         if self._branch is None:
             base = getattr(self.planner, "branch_planner", None)
             planner = base() if callable(base) else None
@@ -305,7 +305,7 @@ class Twin(Master, RunLogs):
         self._wants_twin = callable(getattr(p, "attach_twin", None))
         self.keep_round_snapshot = self._wants_twin
         if self._wants_twin:
-            from twin.whatif import BranchOffer
+            from twin.branch import BranchOffer
 
             p.attach_twin(BranchOffer(self))
 

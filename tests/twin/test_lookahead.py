@@ -80,7 +80,7 @@ def test_branches_see_what_the_evaluator_cannot():
             return
         t.pause_at_round = None
         t.round_snapshot = t.snapshot()
-        from twin.whatif import branch_kpis
+        from twin.branch import branch_kpis
 
         seen["kpis"] = branch_kpis(t, [[Assignment("B3", "human"), Assignment("S2", "robot")],
                                        [Assignment("S2", "human")]])

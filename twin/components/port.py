@@ -91,7 +91,7 @@ class SupervisorPort:
 
     def whatif(self, alternatives, horizon_s: float | None = None) -> list[dict[str, Any]]:
         """Each alternative decision for the pending round rolled forward in a fork of the run, recording
-        off (:func:`twin.whatif.branch_kpis`)."""
-        from twin.whatif import branch_kpis
+        off (:func:`twin.branch.branch_kpis`)."""
+        from twin.branch import branch_kpis
 
         return branch_kpis(self._twin, alternatives, horizon_s)
