@@ -115,7 +115,7 @@ class Twin(Master, RunLogs):
         self.keep_round_snapshot = False  # a snapshot before every round (the supervisor's what-if)
         self.round_snapshot: Snapshot | None = None
         self._context: Context | None = None  # built at the first snapshot
-        self.prefix: tuple = ()
+        self.prefix: tuple = ()  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
         self._branch: Twin | None = None  # the reused branch twin of this run's what-ifs (branch_twin)
         self.keep_open = False  # a finished run keeps its FMU and buses for rearm (sweeps, what-if)
         self._closed = False
@@ -125,7 +125,7 @@ class Twin(Master, RunLogs):
         self._stop_signal: int | None = None  # a SIGINT/SIGTERM deferred to the next check (_interrupts_deferred)
         self._raise_now = False
         self._cpu0: float | None = None
-        self.cpu_s = 0.0  # what a fork's sinks hear first (twin.recorder.memory.MemorySink.mark)
+        self.cpu_s = 0.0
         self.state = RunState.start(self.product, config.failure_cap)
         self.ledger = self.LEDGER(self.state, self.metrics, self.product, self.rounds, self.human, self.robot,
                                   self.link, self.rng, self._emit)
