@@ -82,7 +82,7 @@ def test_one_predictor_instance_for_twin_and_planner() -> None:
     try:
         assert twin.predictor is not None and twin.planner.predictor is twin.predictor
     finally:
-        twin._finish(0.0, False, "not run")
+        twin.close()
 
 
 # -- the diagram ----------------------------------------------------------------------------
@@ -212,3 +212,95 @@ def test_an_injected_sink_hears_the_run_without_files() -> None:
     sc, cfg = resolve("toybox", logging=False)
     Twin(sc, cfg, sinks=[sink]).run()
     assert sink.closed and sink.frames and "task_finished" in sink.events
+
+
+# -- the wiring against the objects ----------------------------------------------------------
+@pytest.fixture(scope="module")
+def wired():
+    """The systems a twin wires (Twin._wire), from one toybox twin."""
+    sc, cfg = resolve("toybox", logging=False)
+    twin = Twin(sc, cfg)
+    try:
+        yield dict(twin.diagram.systems)
+    finally:
+        twin.close()
+
+
+@pytest.mark.parametrize("wire", TWIN_WIRING, ids=lambda w: f"{w[0]}->{w[1]}")
+def test_a_missing_wire_is_refused_naming_the_unfed_input(wire, wired, monkeypatch) -> None:
+    from twin import diagram
+
+    monkeypatch.setattr(diagram, "TWIN_WIRING", tuple(w for w in TWIN_WIRING if w != wire))
+    with pytest.raises(WiringError) as exc:
+        diagram.build_twin_diagram(wired)
+    assert str(exc.value) == f"input {wire[1]} is fed by 0 outputs (needs exactly 1)"
+
+
+def test_a_twin_with_a_wire_missing_does_not_start(monkeypatch) -> None:
+    from twin import diagram
+
+    monkeypatch.setattr(diagram, "TWIN_WIRING", tuple(w for w in TWIN_WIRING if w[1] != "robot.speed_override"))
+    sc, cfg = resolve("toybox", logging=False)
+    with pytest.raises(TwinError, match=r"wiring: input robot\.speed_override is fed by 0 outputs"):
+        Twin(sc, cfg)
+
+
+def test_every_declared_port_is_carried_by_its_object(wired) -> None:
+    """Each port of SPECS names the method or attribute that carries it, and the twin's objects have them."""
+    from twin.diagram import _resolves, build_twin_diagram
+
+    for spec in SPECS.values():
+        assert set(spec.via) == {*spec.inputs, *spec.outputs}, spec.name
+        for port, path in spec.via.items():
+            assert _resolves(wired[spec.name], path), f"{spec.name}.{port} via {path}"
+    build_twin_diagram(wired)  # and the builder agrees
+
+
+def test_a_port_its_object_lacks_is_refused(wired) -> None:
+    from types import SimpleNamespace
+
+    from twin.diagram import build_twin_diagram
+
+    link = wired["screwdriver"]
+    no_frames = SimpleNamespace(**{m: getattr(link, m) for m in ("due", "exchange_between", "next_step", "action")})
+    with pytest.raises(WiringError) as exc:
+        build_twin_diagram({**wired, "screwdriver": no_frames})
+    msg = str(exc.value)
+    assert "screwdriver: output port 'frames' is carried by exchange, which SimpleNamespace lacks" in msg
+    a = ComponentSpec("a", ("x",), ("y",), "once", via={"x": "take", "y": "cell.give", "z": "z"})
+    with pytest.raises(WiringError) as exc:
+        DiagramBuilder().add(a, SimpleNamespace(take=print, cell=None)).connect("a.y", "a.x").build()
+    msg = str(exc.value)
+    assert "a: output port 'y' is carried by cell.give" in msg and "a: via names no port 'z'" in msg
+    assert "'x'" not in msg
+
+
+def test_injected_components_are_the_ones_the_run_uses() -> None:
+    """An injected human, planner and predictor are wired and asked, not copies or the defaults."""
+    from planner.predictor import make_predictor
+    from planner.registry import make
+
+    sc, cfg = resolve("toybox", planner="greedy-v1", predictor="rule-v1", logging=False)
+    human = ScriptedHuman(sc.product.cell.human_start)
+    planner = make("greedy-v1")
+    predictor = make_predictor("rule-v1", sc.product, {"seed": cfg.seed})
+    calls = {"decide": 0, "predict": 0}
+    decide, predict = planner.decide, predictor.predict
+
+    def counted_decide(state):
+        calls["decide"] += 1
+        return decide(state)
+
+    def counted_predict(*args):
+        calls["predict"] += 1
+        return predict(*args)
+
+    planner.decide, predictor.predict = counted_decide, counted_predict
+    twin = Twin(sc, cfg, components={"human": human, "planner": planner, "predictor": predictor})
+    assert twin.diagram.systems["human"].fmu is human and twin.diagram.systems["round"].planner is planner
+    assert twin.diagram.systems["round"].predictor is predictor and twin.planner is planner
+    s = twin.run()
+    assert s["finished"] and calls["decide"] == len(s["rounds"])
+    humans = sum(1 for a in s["assignments"] if a["worker"] == "human")
+    assert humans > 0 and calls["predict"] == humans and human.done == humans
+    assert twin.human.hand == tuple(human.p)  # the hand the twin last saw is the scripted one
