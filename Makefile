@@ -54,8 +54,9 @@ soak: setup
 	$(BIN)/python benchmarks/soak.py $(SOAK_ARGS)
 
 # lookahead-v1 against rhc-v1 and greedy-v1 in the twin on 30 generated products (long: tens of minutes).
+LOOKAHEAD_SOAK_ARGS ?= --products 30 --workers 2
 soak-lookahead: setup
-	$(BIN)/python benchmarks/lookahead_soak.py $(SOAK_ARGS)
+	$(BIN)/python benchmarks/lookahead_soak.py $(LOOKAHEAD_SOAK_ARGS)
 
 # The event-driven master against --lockstep on every shipped scenario with greedy-v1 and rhc-v1 (a table).
 equivalence: setup
