@@ -25,12 +25,12 @@ import mujoco
 import numpy as np
 from rich.progress import Progress
 
-from twin.cell.description import HOME_Q, JOINT_NAMES
-from twin.cell.kinematics import Kinematics
-from twin.cell.motion import UR5_LIMITS, JointMotion
-from twin.cell.scene import KP, KV, TIMESTEP, Cell, arm_spec
-from twin.cell.task_executor import RobotTaskExecutor, TimedToolAction
-from twin.scenario import load
+from twin.core.cell.description import HOME_Q, JOINT_NAMES
+from twin.core.cell.kinematics import Kinematics
+from twin.core.cell.motion import UR5_LIMITS, JointMotion
+from twin.core.cell.scene import KP, KV, TIMESTEP, Cell, arm_spec
+from twin.core.cell.task_executor import RobotTaskExecutor, TimedToolAction
+from twin.core.scenario import load
 
 
 def _bare_arm() -> tuple[mujoco.MjModel, mujoco.MjData]:

@@ -36,7 +36,7 @@ from planner.baselines import GreedyPlanner  # noqa: E402
 from planner.domain import TaskFailed  # noqa: E402
 from planner.evaluator import evaluate  # noqa: E402
 from planner.fdsp import FDSPPlanner, build_model, evolve, with_chance_of_failure  # noqa: E402
-from twin.scenario import load  # noqa: E402
+from twin.core.scenario import load  # noqa: E402
 
 # 003 Table 10 (ms, Python, i7-7700): FDSPA on cases 1-5 (A 1a, A 1b, B 2a, B 2b, C).
 PAPER_MS = {"product_a": (19.3631, 22.1930), "product_b": (87.411, 91.413), "product_c": (184.1068,)}

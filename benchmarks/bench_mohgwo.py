@@ -32,7 +32,7 @@ import numpy as np
 from planner.mohgwo.encoding import decode
 from planner.mohgwo.model import Model, build
 from planner.mohgwo.optimizer import Budget, dominates, optimise
-from twin.scenario import load
+from twin.core.scenario import load
 
 EXACT_MAX_TASKS = 16
 PAPER_PRINTED = [("1", "robot"), ("2", "human"), ("4", "robot"), ("9", "human"), ("12", "human"), ("13", "human")]

@@ -61,7 +61,7 @@ def main() -> None:
     from planner.optim.objective import WeightObjective
     from planner.optim.pareto import HV_REF, Normaliser
     from planner.optim.pso_pareto import pso_pareto
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     product = load(args.scenario).product
     out = Path(args.out)

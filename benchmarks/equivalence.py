@@ -23,8 +23,8 @@ if str(ROOT) not in sys.path:
 
 
 def _run(scenario: str, planner: str, lockstep: bool) -> tuple[dict, float]:
-    from twin.config import resolve
-    from twin.orchestrator import Twin
+    from twin.core.config import resolve
+    from twin.core.orchestrator import Twin
 
     sc, cfg = resolve(scenario, planner=planner, lockstep=lockstep, logging=False, rerun=False)
     t0 = time.perf_counter()
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", default="all", help="comma-separated shipped names, or all")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    from twin.scenario import shipped_names
+    from twin.core.scenario import shipped_names
 
     names = shipped_names() if args.scenarios == "all" else args.scenarios.split(",")
     rows = []

@@ -30,9 +30,9 @@ def shipped() -> list[str]:
 
 
 def summary(scenario: str, planner: str, lockstep: bool) -> dict:
-    from twin.config import resolve
-    from twin.metrics import deterministic_view
-    from twin.orchestrator import Twin
+    from twin.core.config import resolve
+    from twin.core.metrics import deterministic_view
+    from twin.core.orchestrator import Twin
 
     sc, cfg = resolve(scenario, planner=planner, lockstep=lockstep, logging=False, rerun=False)
     s = Twin(sc, cfg, run_id=f"{scenario}-{planner}").run()
@@ -42,8 +42,8 @@ def summary(scenario: str, planner: str, lockstep: bool) -> dict:
 def topic_hashes(scenario: str, planner: str = "greedy-v1") -> dict[str, str]:
     from mcap.reader import make_reader
 
-    from twin.config import resolve
-    from twin.orchestrator import Twin
+    from twin.core.config import resolve
+    from twin.core.orchestrator import Twin
 
     with tempfile.TemporaryDirectory() as tmp:
         sc, cfg = resolve(scenario, planner=planner, logging=True, rerun=False)

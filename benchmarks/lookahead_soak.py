@@ -27,16 +27,16 @@ PLANNERS = ("greedy-v1", "rhc-v1", "lookahead-v1")
 
 
 def products(n: int, size: int) -> list[tuple[str, int, int]]:
-    from twin.generate import FAMILIES
+    from twin.apps.generate import FAMILIES
 
     fams = sorted(FAMILIES)
     return [(fams[i % len(fams)], size, i // len(fams)) for i in range(n)]
 
 
 def one(job: tuple[str, int, int, str]) -> dict:
-    from twin.config import resolve
-    from twin.generate import generate_product
-    from twin.orchestrator import Twin
+    from twin.apps.generate import generate_product
+    from twin.core.config import resolve
+    from twin.core.orchestrator import Twin
 
     family, size, seed, planner = job
     sc = generate_product(family, size, seed)

@@ -28,7 +28,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from planner.registry import available_planners, load_class  # noqa: E402
-from twin.generate import FAMILIES  # noqa: E402
+from twin.apps.generate import FAMILIES  # noqa: E402
 
 FAMILY_ORDER = sorted(FAMILIES)
 
@@ -44,7 +44,7 @@ def _eval_job(args: tuple[str, str, int, int, int]) -> dict:
     from planner.base import NotApplicable
     from planner.check import _make
     from planner.evaluator import evaluate
-    from twin.generate import generate_product
+    from twin.apps.generate import generate_product
 
     planner_id, family, n, pseed, seed = args
     product = generate_product(family, n, pseed).product
@@ -61,8 +61,8 @@ def _eval_job(args: tuple[str, str, int, int, int]) -> dict:
 
 def _twin_job(args: tuple[str, str, int, int, int]) -> dict:
     from planner.base import NotApplicable
-    from twin.generate import generate_product
-    from twin.orchestrator import Twin, TwinConfig, TwinError
+    from twin.apps.generate import generate_product
+    from twin.core.orchestrator import Twin, TwinConfig, TwinError
 
     planner_id, family, n, pseed, seed = args
     sc = generate_product(family, n, pseed)

@@ -1,6 +1,6 @@
 """Slim the image's venv (Dockerfile, builder stage): what a run never reads goes before the runtime stage copies it.
 
-* example-robot-data's robots other than ``ur_description`` (the UR5 the twin loads, twin/cell/description.py);
+* example-robot-data's robots other than ``ur_description`` (the UR5 the twin loads, twin/core/cell/description.py);
 * C/C++ headers, Cython sources and the C/C++ generated for modules shipped compiled, static libraries, CMake
   files and the packages' own test suites (nothing compiles or tests in the image); MuJoCo's Studio app and its
   documentation (the twin imports neither);

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from twin.human_fmu import HumanFMU  # noqa: E402
+from twin.core.components.human import HumanFMU  # noqa: E402
 
 H = 0.01
 START = (0.75, 0.0)

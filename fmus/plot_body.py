@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from twin.human_fmu import BODY_POINTS, HumanFMU  # noqa: E402
+from twin.core.components.human import BODY_POINTS, HumanFMU  # noqa: E402
 
 H = 0.02
 P = {name: k for k, name in enumerate(BODY_POINTS)}

@@ -47,7 +47,7 @@ class PlannerBase:
     A planner class may define ``conformance_config(product, seed) -> dict``
     (classmethod) to give the conformance suite the configuration it needs
     (e.g. a fixed plan), and ``produces_front = True`` when ``twin plan``
-    should show and pick from a Pareto front (see ``twin.front``). Rules of the
+    should show and pick from a Pareto front (see ``twin.apps.front``). Rules of the
     cell (admission, safety range) are in :mod:`planner.rules`; a planner filters
     its options with them and :func:`planner.check.check_planner` checks it.
     """

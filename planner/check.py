@@ -2,7 +2,7 @@
 
 The conformance suite calls it for every built-in planner; a plugin author
 calls it from their own tests (see ``planner/README.md``), with products of their own or
-``twin.generate.generated_products()``::
+``twin.apps.generate.generated_products()``::
 
     def test_my_planner_conforms():
         check_planner("my-planner-v1", generated_products(), seeds=(0, 1))

@@ -53,7 +53,7 @@ VALUE_FIELDS = ("force_quasi_static_n", "transient_allowed", "transient_multipli
 # whole arm is taken, base included, because a larger m_R only lowers the permissible speed (the twin's URDF
 # gives 17.0 kg for the links above the base, 4.0 kg for the base).
 UR5_MOVING_MASS_KG = 18.4
-# The twin's screwdriver at the flange: the housing and bit geoms weigh 0.8 + 0.02 kg (twin.cell.scene).
+# The twin's screwdriver at the flange: the housing and bit geoms weigh 0.8 + 0.02 kg (twin.core.cell.scene).
 SCREWDRIVER_MASS_KG = 0.82
 
 

@@ -80,7 +80,7 @@ class ViolationKind(StrEnum):
     # Both workers working closer than the human's safety range (001 Sec. 3.2, constraint 1).
     SEPARATION = "separation"
     # The twin's speed-and-separation monitor saw the robot move inside the protective distance or the
-    # safety range (ISO/TS 15066 clause 5.5.4; twin.safety). Only a co-simulation can measure it.
+    # safety range (ISO/TS 15066 clause 5.5.4; twin.core.components.safety). Only a co-simulation can measure it.
     SSM = "ssm"
     # A robot link met a body region of the operator faster than ISO/TS 15066 Annex A permits for it
     # (clause 5.5.5, power and force limiting; planner.contact). Measured by the co-simulation.

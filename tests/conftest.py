@@ -1,6 +1,6 @@
 """Suite-wide set-up: the checkout's human-motion FMU, built before collection (some modules read it at import).
 
-A run never builds the FMU (``twin.human_fmu.fmu_path`` only finds it); the suite builds it here, as ``make fmu``
+A run never builds the FMU (``twin.core.components.human.fmu_path`` only finds it); the suite builds it here, as ``make fmu``
 does, so that ``pytest`` on a fresh clone or after an edit of ``fmus/human_motion/`` tests the current sources.
 The build is a no-op when the sources are unchanged.
 """
@@ -24,9 +24,9 @@ def pytest_configure(config) -> None:  # noqa: ANN001 - pytest hook
 
 @pytest.fixture(scope="session")
 def built_fmu() -> Path:
-    """The human-motion FMU a run finds (``twin.human_fmu.fmu_path``); the test skips, with fmu_path()'s reason,
+    """The human-motion FMU a run finds (``twin.core.components.human.fmu_path``); the test skips, with fmu_path()'s reason,
     where none is built."""
-    from twin.human_fmu import HumanFMUError, fmu_path
+    from twin.core.components.human import HumanFMUError, fmu_path
 
     try:
         return fmu_path()

@@ -89,3 +89,22 @@ def test_commands_use_the_error_module() -> None:
     for path in sorted((ROOT / "twin" / "commands").glob("*.py")):
         bad += [f"{path.name}:{line}" for line, mod in _modules(path) if mod in ("twin.cli.fail", "twin.cli")]
     assert not bad, bad
+
+
+# The simulation core (twin/core) and the apps around it: the core imports none of them.
+APPS = ("twin.apps", "twin.live", "twin.review", "twin.experiment", "twin.commands", "twin.perf", "twin.cli")
+
+
+def test_the_core_imports_no_app() -> None:
+    bad = []
+    for path in sorted((ROOT / "twin" / "core").rglob("*.py")):
+        rel = path.relative_to(ROOT).as_posix()
+        bad += [f"{rel}:{line}: imports {mod}" for line, mod in _modules(path)
+                if any(mod == a or mod.startswith(a + ".") for a in APPS)]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_twin_root_keeps_a_handful_of_modules() -> None:
+    """twin/ is the core (twin/core), the apps around it, and at its root only the entry point, the errors and
+    the package itself."""
+    assert sorted(p.name for p in (ROOT / "twin").glob("*.py")) == ["__init__.py", "cli.py", "errors.py"]

@@ -20,7 +20,7 @@ from fmpy.fmi2 import (
 from fmpy.logging import addLoggerProxy
 from fmpy.model_description import read_model_description
 
-from twin.human_fmu import fmu_path
+from twin.core.components.human import fmu_path
 
 
 @pytest.fixture(scope="session")

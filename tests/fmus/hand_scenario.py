@@ -13,7 +13,7 @@ import json
 import struct
 from pathlib import Path
 
-from twin.human_fmu import HumanFMU, HumanOutputs
+from twin.core.components.human import HumanFMU, HumanOutputs
 
 REFERENCE = Path(__file__).with_name("data") / "hand_reference.json"
 SAMPLE_EVERY = 25

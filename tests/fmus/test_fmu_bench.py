@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 
-from twin.human_fmu import REPO_ROOT
+from twin.core.components.human import REPO_ROOT
 
 
 def test_bench_round_trip_json() -> None:

@@ -19,7 +19,7 @@ from hand_scenario import PLAN, REFERENCE, RUNS, digest, trace
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin.human_fmu import (
+from twin.core.components.human import (
     ANTHROPOMETRY_NAMES,
     BODY_OUTPUT_NAMES,
     BODY_POINTS,

@@ -15,7 +15,7 @@ import pytest
 from fmpy.model_description import read_model_description
 from fmpy.validation import validate_fmu
 
-from twin.human_fmu import (
+from twin.core.components.human import (
     ANTHROPOMETRY_NAMES,
     BODY_OUTPUT_NAMES,
     INPUT_NAMES,

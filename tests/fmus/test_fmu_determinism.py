@@ -1,4 +1,4 @@
-"""Seeds, snapshots and serialised states (through twin.human_fmu.HumanFMU)."""
+"""Seeds, snapshots and serialised states (through twin.core.components.human.HumanFMU)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.human_fmu import FMUState, HumanFMU, HumanFMUError, HumanOutputs
+from twin.core.components.human import FMUState, HumanFMU, HumanFMUError, HumanOutputs
 
 H = 0.02
 # Closer than comfort_distance to the first task, far from the others.

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from twin.human_fmu import BODY_POINTS
+from twin.core.components.human import BODY_POINTS
 
 V = 0.10  # default hand_speed, 001 Table 6
 PEAK = 1.875 * V  # minimum-jerk peak over mean

@@ -7,7 +7,7 @@ import math
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin.human_fmu import HumanFMU, fmu_path
+from twin.core.components.human import HumanFMU, fmu_path
 
 WS_MIN = (-0.30, -0.90, 0.0)  # modelDescription.xml defaults
 WS_MAX = (1.30, 0.90, 1.00)

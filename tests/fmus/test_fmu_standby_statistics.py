@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.human_fmu import HumanFMU
+from twin.core.components.human import HumanFMU
 
 COMFORT = 0.30  # comfort_distance default
 N_TASKS = 400

@@ -66,7 +66,7 @@ def _mutate(base: dict, path: list[str | int], value) -> dict:
 @example("[product]\nname = 'x'\n".encode("utf-16"))
 @example(b"a = " + b"[" * 1000 + b"]" * 1000)  # well-formed, deeper than tomllib's recursion
 def test_scenario_bytes(tmp_path_factory, blob: bytes) -> None:
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     p = tmp_path_factory.mktemp("sc") / "f.toml"
     p.write_bytes(blob)
@@ -82,7 +82,7 @@ def test_scenario_bytes(tmp_path_factory, blob: bytes) -> None:
                                                                 "macro_step", "seed", "contacts"])),
                 min_size=1, max_size=4), values)
 def test_scenario_mutations(path, value) -> None:
-    from twin.scenario import from_dict
+    from twin.core.scenario import from_dict
 
     try:
         from_dict(_mutate(TOYBOX, path, value), "m.toml")
@@ -138,7 +138,7 @@ items = st.one_of(st.fixed_dictionaries({"task": tasks, "worker": st.sampled_fro
 
 @pytest.fixture(scope="module")
 def toybox():
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     return load("toybox").product
 
@@ -179,7 +179,7 @@ def test_plan_bytes(tmp_path_factory, toybox, blob: bytes) -> None:
 @example(b"[" * 100_000)
 def test_fdsp_state_bytes(tmp_path_factory, blob: bytes) -> None:
     from planner.fdsp import load_state
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     p = tmp_path_factory.mktemp("st") / "s.json"
     p.write_bytes(blob)
@@ -231,7 +231,7 @@ def test_codec_encode_command(seq, torque, speed, angle) -> None:
                           values), min_size=1, max_size=4))
 def test_scenario_field_mutations(edits) -> None:
     """Several fields at once, at the depth where the reader's checks live (tasks, cell, run)."""
-    from twin.scenario import from_dict
+    from twin.core.scenario import from_dict
 
     data = json.loads(json.dumps(TOYBOX))
     for table, index, key, value in edits:

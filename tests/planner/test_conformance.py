@@ -15,8 +15,8 @@ from planner.check import PlannerCheckError, check_planner
 from planner.evaluator import evaluate
 from planner.registry import available_planners, load_class
 from planner.rules import may_do, unreachable
-from twin.generate import generated_products
-from twin.scenario import load, shipped_names
+from twin.apps.generate import generated_products
+from twin.core.scenario import load, shipped_names
 
 SEEDS = (0, 1)
 

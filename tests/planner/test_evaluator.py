@@ -9,7 +9,7 @@ import pytest
 from planner.base import PlannerBase
 from planner.domain import Assignment, CellSpec, Decision, Product, Task, TaskFailed
 from planner.evaluator import evaluate, run_planner
-from twin.scenario import load
+from twin.core.scenario import load
 
 
 class Scripted(PlannerBase):

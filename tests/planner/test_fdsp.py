@@ -18,7 +18,7 @@ from planner.fdsp import (
     load_state,
     with_chance_of_failure,
 )
-from twin.scenario import load
+from twin.core.scenario import load
 
 # A 3-part product small enough to compute by hand (directions x+, x-):
 #   A moves x- sliding on B (parallel); B blocks A in x+.

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from planner.check import check_planner
 from planner.registry import available_planners
 from planner.rules import RULE_KINDS
-from twin.generate import FAMILIES, generate, generate_product
+from twin.apps.generate import FAMILIES, generate, generate_product
 
 families = st.sampled_from(sorted(FAMILIES))
 sizes = st.integers(5, 30)

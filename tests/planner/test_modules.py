@@ -11,7 +11,7 @@ from planner.domain import CellSpec, Product, Task
 from planner.evaluator import run_planner
 from planner.modules import finish_modules, module_allows, module_allows_mask, module_masks, open_modules
 from planner.registry import PlannerError, make
-from twin.scenario import load
+from twin.core.scenario import load
 
 
 def _product(finish: bool) -> Product:

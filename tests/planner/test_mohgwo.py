@@ -21,7 +21,7 @@ from planner.mohgwo.optimizer import Budget, dominates, optimise
 from planner.mohgwo.pick import PickError, parse_prefer, pick
 from planner.mohgwo.planner import MohgwoPlanner
 from planner.rules import RULE_KINDS, may_do
-from twin.scenario import load, shipped_names
+from twin.core.scenario import load, shipped_names
 
 HARD = {"shape": "asymmetric", "weight": "heavy", "grasp": "high", "tool": "specialized", "operation": "high",
         "force": "high", "accuracy": "high", "accessibility": "deep"}        # 002 Table I: 28.3

@@ -9,7 +9,7 @@ from planner.optim.nsga import nsga2
 from planner.optim.objective import WeightObjective, evaluate_weights, split
 from planner.optim.pareto import Archive, Normaliser, dominates, grid_density, hypervolume, nondominated_mask
 from planner.optim.pso_pareto import BLOCKS, choose_leader, project_simplex, pso_pareto
-from twin.scenario import load
+from twin.core.scenario import load
 
 
 def test_dominance_is_eq_14_to_16() -> None:

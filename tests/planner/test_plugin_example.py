@@ -7,8 +7,8 @@ from pathlib import Path
 
 from planner import registry
 from planner.check import check_planner
-from twin.generate import generated_products
-from twin.scenario import load, shipped_names
+from twin.apps.generate import generated_products
+from twin.core.scenario import load, shipped_names
 
 README = Path(__file__).resolve().parents[2] / "planner" / "README.md"
 

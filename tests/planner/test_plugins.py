@@ -9,8 +9,8 @@ from planner import plugins, registry
 from planner import predictor as predictors
 from planner.predictor import PredictorError, make_predictor
 from planner.registry import PlannerError, load_class
-from twin import recorder
-from twin.recorder import SinkError, make_sink
+from twin.core import recorder
+from twin.core.recorder import SinkError, make_sink
 
 
 def test_load_resolves_module_attr() -> None:

@@ -23,8 +23,8 @@ from planner.predictor.image import (
     robot_colour,
 )
 from planner.predictor.rule import rule_direction
-from twin.predictor_data import DataError, FMUHuman, Scene, random_scene, rule_sector, standby_hint
-from twin.scenario import load
+from twin.apps.predictor_data import DataError, FMUHuman, Scene, random_scene, rule_sector, standby_hint
+from twin.core.scenario import load
 
 
 def test_sectors_follow_000_fig_5b() -> None:
@@ -115,7 +115,7 @@ def test_rule_matches_the_fmu_where_000_readings_coincide(built_fmu) -> None:
 
 
 def test_standby_hint_is_one_formula() -> None:
-    """The twin's hint (planner.predictor.base) is the one that labels the training data (twin.predictor_data)."""
+    """The twin's hint (planner.predictor.base) is the one that labels the training data (twin.apps.predictor_data)."""
     from planner.predictor import base
 
     assert standby_hint is base.standby_hint

@@ -14,8 +14,8 @@ from planner.predictor.base import sector_angle
 from planner.predictor.cnn import SHIPPED, DirectionCNN
 from planner.predictor.image import Window, render
 from planner.predictor.train import predict_labels, split_indices, train
-from twin.predictor_data import generate
-from twin.scenario import load
+from twin.apps.predictor_data import generate
+from twin.core.scenario import load
 
 needs_fmu = pytest.mark.usefixtures("built_fmu")
 

@@ -13,7 +13,7 @@ from planner.predictor import make_predictor
 from planner.registry import PlannerError, make
 from planner.rhc import RHCPlanner
 from planner.rules import exclusive, may_do, precedence_met
-from twin.scenario import load
+from twin.core.scenario import load
 
 
 def random_product(rng: np.random.Generator, n: int, mode: str = "sequential", and_or: bool = False) -> Product:

@@ -22,8 +22,8 @@ from planner.evaluator import _safety_of, evaluate
 from planner.optim.pareto import Archive, grid_density, nondominated_mask
 from planner.registry import make
 from planner.stackelberg import StackelbergPlanner, stackelberg
-from twin.generate import FAMILIES, generate_product
-from twin.scenario import load
+from twin.apps.generate import FAMILIES, generate_product
+from twin.core.scenario import load
 
 # The shipped scenarios by path (a bare name would go through the package's resource lookup).
 SCENARIOS = sorted((Path(__file__).resolve().parents[2] / "twin" / "scenarios").glob("*.toml"))

@@ -213,7 +213,7 @@ def test_no_planner_gives_the_robot_a_task_outside_its_working_range(planner_id:
 @pytest.mark.parametrize("planner_id", available_planners(evaluator=True))
 def test_shipped_case3_working_range(planner_id: str) -> None:
     """001 Table 5 case 3: S1 and S3 lie outside the cobot's working range; nobody sends it there."""
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     product = load("stackelberg_case3").product
     planner = _planner(planner_id, product)

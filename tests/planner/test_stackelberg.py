@@ -19,7 +19,7 @@ from planner.stackelberg import (
     nongame,
     stackelberg,
 )
-from twin.scenario import load
+from twin.core.scenario import load
 
 W_EQUAL = {"w_h": [0.25, 0.25, 0.25, 0.25], "w_c": [0.5, 0.3, 0.2]}
 

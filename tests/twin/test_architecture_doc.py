@@ -1,4 +1,4 @@
-"""docs/ARCHITECTURE.md against the code: its component and wiring tables are twin.diagram's, its layout of
+"""docs/ARCHITECTURE.md against the code: its component and wiring tables are twin.core.diagram's, its layout of
 twin/ is complete and the core imports no app, and the files and names it cites exist."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from twin.diagram import SPECS, TWIN_WIRING
+from twin.core.diagram import SPECS, TWIN_WIRING
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC = ROOT / "docs" / "ARCHITECTURE.md"
@@ -45,9 +45,9 @@ def names(cell: str) -> tuple[str, ...]:
 def test_the_component_table_is_the_diagrams():
     doc = [(names(c)[0], names(i), names(o), r) for c, i, o, r in table("| component | inputs | outputs | rate |")]
     code = [(s.name, s.inputs, s.outputs, s.rate) for s in SPECS.values()]
-    assert [d[0] for d in doc] == [c[0] for c in code], "one row per component of twin.diagram.SPECS, in order"
+    assert [d[0] for d in doc] == [c[0] for c in code], "one row per component of twin.core.diagram.SPECS, in order"
     for d, c in zip(doc, code, strict=True):
-        assert d == c, f"docs/ARCHITECTURE.md row {d[0]}: {d} differs from twin.diagram.SPECS: {c}"
+        assert d == c, f"docs/ARCHITECTURE.md row {d[0]}: {d} differs from twin.core.diagram.SPECS: {c}"
 
 
 def test_the_wiring_table_is_twin_wiring():
@@ -61,7 +61,7 @@ def test_the_tables_would_catch_a_new_port(monkeypatch):
     """A port added to SPECS without the doc fails the table check."""
     from dataclasses import replace
 
-    from twin import diagram
+    from twin.core import diagram
 
     grown = dict(SPECS)
     grown["robot"] = replace(SPECS["robot"], outputs=(*SPECS["robot"].outputs, "wrench"))
@@ -127,7 +127,7 @@ def test_the_files_it_names_exist():
     missing = []
     for m in PATH.finditer(TEXT):
         ref = m.group(1)
-        path = ROOT / ("twin/" + ref if ref.startswith("components/") else ref)
+        path = ROOT / ("twin/core/" + ref if ref.startswith("components/") else ref)
         if "/build/" in ref:  # built, not tracked
             continue
         if not path.exists():
@@ -164,16 +164,16 @@ def test_the_dotted_names_it_cites_resolve():
 
 # `Class.member` for the classes this page describes: a class attribute, or one its module sets on self.
 CLASSES = {
-    "Twin": "twin.orchestrator", "Master": "twin.master", "RunLogs": "twin.runlog", "TaskLedger": "twin.components.ledger",
-    "HumanComponent": "twin.components.human", "RobotComponent": "twin.components.robot",
-    "SafetyComponent": "twin.components.safety", "RecordingComponent": "twin.components.recording",
-    "PlannerRound": "twin.components.round", "Liveness": "twin.components.liveness",
-    "ScrewdriverLink": "twin.components.screwdriver", "SupervisorPort": "twin.components.port",
-    "Supervision": "twin.live.session", "Cell": "twin.cell.scene", "RobotTaskExecutor": "twin.cell.task_executor",
-    "ScrewdriverEmulator": "drivers.screwdriver.emulator", "MemorySink": "twin.recorder.memory",
-    "EndReason": "twin.components.state", "TwinConfig": "twin.config", "BranchOffer": "twin.branch",
+    "Twin": "twin.core.orchestrator", "Master": "twin.core.master", "RunLogs": "twin.core.runlog", "TaskLedger": "twin.core.components.ledger",
+    "HumanComponent": "twin.core.components.human", "RobotComponent": "twin.core.components.robot",
+    "SafetyComponent": "twin.core.components.safety", "RecordingComponent": "twin.core.components.recording",
+    "PlannerRound": "twin.core.components.round", "Liveness": "twin.core.components.liveness",
+    "ScrewdriverLink": "twin.core.components.screwdriver", "SupervisorPort": "twin.core.components.port",
+    "Supervision": "twin.live.session", "Cell": "twin.core.cell.scene", "RobotTaskExecutor": "twin.core.cell.task_executor",
+    "ScrewdriverEmulator": "drivers.screwdriver.emulator", "MemorySink": "twin.core.recorder.memory",
+    "EndReason": "twin.core.components.state", "TwinConfig": "twin.core.config", "BranchOffer": "twin.core.branch",
     "LiveServer": "twin.live.server", "ShareProxy": "twin.live.proxy", "Access": "twin.live.access",
-    "McapSink": "twin.recorder.mcap_sink", "Kinematics": "twin.cell.kinematics",
+    "McapSink": "twin.core.recorder.mcap_sink", "Kinematics": "twin.core.cell.kinematics",
 }
 MEMBER = re.compile(r"`(" + "|".join(CLASSES) + r")\.([A-Za-z_]\w*)")
 

@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 
-from twin import body as bodymod
-from twin.cell.kinematics import Kinematics
-from twin.cell.proximity import bounding_capsule, read_stl, robot_capsules
-from twin.cell.scene import Cell
-from twin.config import resolve
-from twin.orchestrator import Twin
-from twin.scenario import ScenarioError, from_dict, load
+from twin.core import body as bodymod
+from twin.core.cell.kinematics import Kinematics
+from twin.core.cell.proximity import bounding_capsule, read_stl, robot_capsules
+from twin.core.cell.scene import Cell
+from twin.core.config import resolve
+from twin.core.orchestrator import Twin
+from twin.core.scenario import ScenarioError, from_dict, load
 
 
 def _segment_distance(p0, p1, q0, q1, n=2001):
@@ -99,8 +99,8 @@ def test_whole_body_distance_matches_an_independent_capsule_computation() -> Non
 
 def test_the_robot_capsules_hold_their_collision_meshes() -> None:
     """Every vertex of each UR5 link's collision mesh lies inside that link's capsule (conservative)."""
-    from twin.cell.description import MESH_DIR
-    from twin.cell.proximity import MESH_OF_LINK
+    from twin.core.cell.description import MESH_DIR
+    from twin.core.cell.proximity import MESH_OF_LINK
 
     for cap in robot_capsules():
         if cap.link not in MESH_OF_LINK:
@@ -149,7 +149,7 @@ def test_the_monitor_stops_the_arm_for_the_body_where_the_hand_to_tool_check_let
 def test_the_stop_names_the_pair_and_the_hand_to_tool_figure_would_not_have_stopped() -> None:
     """At the protective stop of case 2 the hand is farther from the tool than the stop distance the old check
     used (hand to tool against S_p): only the whole-body check stops the robot there."""
-    from twin.safety import SafetyMonitor
+    from twin.core.components.safety import SafetyMonitor
 
     sc, cfg = resolve("stackelberg_case2", planner="greedy-v1", logging=False)
     twin = Twin(sc, cfg)
@@ -185,8 +185,8 @@ def test_no_interpenetration_while_the_robot_moves(scenario, planner) -> None:
 def test_step_aside_points_keep_the_whole_body_clear(tmp_path) -> None:
     """Over generated products of every family: wherever the operator is sent aside for a robot task, the body the
     FMU poses there is clear of the robot's remaining swept path, reachable, and out of the base column."""
-    from twin.components.liveness import Liveness
-    from twin.generate import FAMILIES, generate
+    from twin.apps.generate import FAMILIES, generate
+    from twin.core.components.liveness import Liveness
 
     checked = 0
     for family in FAMILIES:
@@ -208,7 +208,7 @@ def test_step_aside_points_keep_the_whole_body_clear(tmp_path) -> None:
         twin.run()
         for (point, _k, _clear, _tool), path_, (clear_body, _clear_hand) in asides:
             # Re-pose with a fresh FMU at the same parameters: the body with the hand at the aside point.
-            from twin.human_fmu import HumanFMU, fmu_path
+            from twin.core.components.human import HumanFMU, fmu_path
 
             c = sc.product.cell
             params = {"x0": c.human_start[0], "y0": c.human_start[1], "z0": c.human_start[2],

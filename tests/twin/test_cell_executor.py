@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from planner.domain import Task
-from twin.cell.kinematics import Kinematics
-from twin.cell.scene import Cell
-from twin.cell.task_executor import ExecutorStatus, RobotTaskExecutor, TaskOutcome, TimedToolAction, ToolAction
-from twin.scenario import load
+from twin.core.cell.kinematics import Kinematics
+from twin.core.cell.scene import Cell
+from twin.core.cell.task_executor import ExecutorStatus, RobotTaskExecutor, TaskOutcome, TimedToolAction, ToolAction
+from twin.core.scenario import load
 
 # Stated bounds: MuJoCo's tip within 1 mm of the commanded tip, joints within 1 mrad.
 TCP_TRACKING_BOUND = 1e-3

@@ -7,9 +7,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from twin.cell.checks import check_reachability
-from twin.cell.kinematics import WORKING_RANGES, Kinematics
-from twin.scenario import load
+from twin.core.cell.checks import check_reachability
+from twin.core.cell.kinematics import WORKING_RANGES, Kinematics
+from twin.core.scenario import load
 
 
 @pytest.fixture(scope="module")

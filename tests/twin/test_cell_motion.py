@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from twin.cell.kinematics import Kinematics
-from twin.cell.motion import UR5_LIMITS, JointMotion, MotionSample
+from twin.core.cell.kinematics import Kinematics
+from twin.core.cell.motion import UR5_LIMITS, JointMotion, MotionSample
 
 V = np.array(UR5_LIMITS.velocity)
 A = np.array(UR5_LIMITS.acceleration)
@@ -140,7 +140,7 @@ def test_a_new_move_is_refused_while_one_runs(kin):
 
 
 def test_override_limits_that_break_the_jerk_budget_are_refused(kin):
-    from twin.cell.motion import OverrideLimits
+    from twin.core.cell.motion import OverrideLimits
 
     with pytest.raises(ValueError):
         JointMotion(kin, kin.home, override_limits=OverrideLimits(rate=20.0, rate_change=400.0))
@@ -188,10 +188,10 @@ def test_play_gives_the_references_of_as_many_updates(kin, path):
 
 @pytest.mark.parametrize("n", [2, 3, 4, 7, 16])
 def test_the_line_spline_is_scipys_not_a_knot_cubic(n):
-    """twin.cell.spline rebuilds scipy's CubicSpline (default not-a-knot) so the cell needs no scipy.interpolate."""
+    """twin.core.cell.spline rebuilds scipy's CubicSpline (default not-a-knot) so the cell needs no scipy.interpolate."""
     from scipy.interpolate import CubicSpline
 
-    from twin.cell.spline import not_a_knot
+    from twin.core.cell.spline import not_a_knot
 
     rng = np.random.default_rng(n)
     x = np.linspace(0.0, 1.0, n)
@@ -207,7 +207,7 @@ def test_a_twin_process_does_not_import_scipy_interpolate():
     import subprocess
     import sys
 
-    code = ("import sys; from twin.cell.motion import JointMotion; from twin.orchestrator import Twin; "
+    code = ("import sys; from twin.core.cell.motion import JointMotion; from twin.core.orchestrator import Twin; "
             "print('scipy.interpolate' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr

@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from twin.cell.description import HOME_Q, JOINT_NAMES, LINK_NAMES, TOOL_TIP_OFFSET
-from twin.cell.kinematics import Kinematics
-from twin.cell.scene import TIMESTEP, Cell
-from twin.scenario import load
+from twin.core.cell.description import HOME_Q, JOINT_NAMES, LINK_NAMES, TOOL_TIP_OFFSET
+from twin.core.cell.kinematics import Kinematics
+from twin.core.cell.scene import TIMESTEP, Cell
+from twin.core.scenario import load
 
 
 @pytest.fixture(scope="module")

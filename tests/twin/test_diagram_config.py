@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from twin.body import BODY_POINTS
-from twin.config import ConfigError, resolve
-from twin.diagram import SPECS, TWIN_WIRING, ComponentSpec, DiagramBuilder, WiringError
+from twin.core.body import BODY_POINTS
+from twin.core.components.human import HumanOutputs
+from twin.core.config import ConfigError, resolve
+from twin.core.diagram import SPECS, TWIN_WIRING, ComponentSpec, DiagramBuilder, WiringError
+from twin.core.orchestrator import Twin, TwinError
 from twin.errors import UsageError
-from twin.human_fmu import HumanOutputs
-from twin.orchestrator import Twin, TwinError
 
 
 # -- resolve() ------------------------------------------------------------------------------
@@ -30,7 +30,7 @@ def test_resolve_takes_the_scenario_run_table_and_lets_options_override() -> Non
                                           ({"plan": "/no/such/plan.toml"}, "plan"),
                                           ({"max_sim_time": -1.0}, "--max-sim-time")])
 def test_resolve_refuses_bad_options_in_one_line(opts, option) -> None:
-    with pytest.raises(UsageError) as exc:  # ConfigError and twin.options' checks are both UsageErrors
+    with pytest.raises(UsageError) as exc:  # ConfigError and twin.core.options' checks are both UsageErrors
         resolve("toybox", **opts)
     assert option in str(exc.value) and "\n" not in str(exc.value)
 
@@ -63,7 +63,7 @@ def test_predictor_and_sink_registries() -> None:
     from importlib.metadata import entry_points
 
     from planner.predictor import PredictorError, known_predictors, make_predictor
-    from twin.recorder import SinkError, available_sinks, make_sink
+    from twin.core.recorder import SinkError, available_sinks, make_sink
 
     assert {"none", "rule-v1", "cnn-v1"} <= set(known_predictors())
     assert {ep.name for ep in entry_points(group="hrc_twin.predictors")} >= {"none", "rule-v1", "cnn-v1"}
@@ -228,7 +228,7 @@ def wired():
 
 @pytest.mark.parametrize("wire", TWIN_WIRING, ids=lambda w: f"{w[0]}->{w[1]}")
 def test_a_missing_wire_is_refused_naming_the_unfed_input(wire, wired, monkeypatch) -> None:
-    from twin import diagram
+    from twin.core import diagram
 
     monkeypatch.setattr(diagram, "TWIN_WIRING", tuple(w for w in TWIN_WIRING if w != wire))
     with pytest.raises(WiringError) as exc:
@@ -237,7 +237,7 @@ def test_a_missing_wire_is_refused_naming_the_unfed_input(wire, wired, monkeypat
 
 
 def test_a_twin_with_a_wire_missing_does_not_start(monkeypatch) -> None:
-    from twin import diagram
+    from twin.core import diagram
 
     monkeypatch.setattr(diagram, "TWIN_WIRING", tuple(w for w in TWIN_WIRING if w[1] != "robot.speed_override"))
     sc, cfg = resolve("toybox", logging=False)
@@ -247,7 +247,7 @@ def test_a_twin_with_a_wire_missing_does_not_start(monkeypatch) -> None:
 
 def test_every_declared_port_is_carried_by_its_object(wired) -> None:
     """Each port of SPECS names the method or attribute that carries it, and the twin's objects have them."""
-    from twin.diagram import _resolves, build_twin_diagram
+    from twin.core.diagram import _resolves, build_twin_diagram
 
     for spec in SPECS.values():
         assert set(spec.via) == {*spec.inputs, *spec.outputs}, spec.name
@@ -259,7 +259,7 @@ def test_every_declared_port_is_carried_by_its_object(wired) -> None:
 def test_a_port_its_object_lacks_is_refused(wired) -> None:
     from types import SimpleNamespace
 
-    from twin.diagram import build_twin_diagram
+    from twin.core.diagram import build_twin_diagram
 
     link = wired["screwdriver"]
     no_frames = SimpleNamespace(**{m: getattr(link, m) for m in ("due", "exchange_between", "next_step", "action")})

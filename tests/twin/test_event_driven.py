@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from twin.config import resolve
-from twin.human_fmu import HumanFMU, fmu_path
-from twin.metrics import deterministic_view
-from twin.orchestrator import Twin
+from twin.core.components.human import HumanFMU, fmu_path
+from twin.core.config import resolve
+from twin.core.metrics import deterministic_view
+from twin.core.orchestrator import Twin
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mcap_log import messages  # noqa: E402

@@ -19,11 +19,11 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 import golden  # noqa: E402
 
-from twin.config import resolve  # noqa: E402
-from twin.context import ForkError  # noqa: E402
-from twin.metrics import deterministic_view  # noqa: E402
-from twin.orchestrator import Twin  # noqa: E402
-from twin.recorder.memory import MemorySink  # noqa: E402
+from twin.core.config import resolve  # noqa: E402
+from twin.core.context import ForkError  # noqa: E402
+from twin.core.metrics import deterministic_view  # noqa: E402
+from twin.core.orchestrator import Twin  # noqa: E402
+from twin.core.recorder.memory import MemorySink  # noqa: E402
 
 
 def topic_hashes(path: Path) -> dict[str, str]:

@@ -10,7 +10,7 @@ from pathlib import Path
 from planner import plan_file
 from planner.mohgwo.model import build
 from twin.cli import main
-from twin.scenario import load
+from twin.core.scenario import load
 
 
 def test_plan_writes_front_png_json_and_plan(tmp_path, capsys) -> None:

@@ -6,8 +6,8 @@ from __future__ import annotations
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from twin.generate import FAMILIES, generate_product
-from twin.orchestrator import Twin, TwinConfig
+from twin.apps.generate import FAMILIES, generate_product
+from twin.core.orchestrator import Twin, TwinConfig
 
 
 @settings(max_examples=4, deadline=None, derandomize=True)

@@ -163,7 +163,7 @@ def test_the_mcap_shows_every_intervention(supervised_run) -> None:
     assert any(s["action"] == "param" and "T_r" in s["detail"] for s in refused)
     assert any(s["action"] == "reassign" and "forbid" in s["detail"] for s in refused)
     # the pause: simulated time passes, nothing is dispatched and the robot holds (once its jerk-limited
-    # override has ramped down, about 0.6 s, twin.cell.motion.OverrideLimits)
+    # override has ramped down, about 0.6 s, twin.core.cell.motion.OverrideLimits)
     t0, t1 = by[("pause", True)]["t_s"], by[("resume", True)]["t_s"]
     assert t1 > t0 + 1.0
     assert not [e for e in ev if e["kind"] in ("round_started", "task_started") and t0 < e["t_s"] < t1]
@@ -226,7 +226,7 @@ def test_loopback_by_default() -> None:
 
 
 def test_rerun_grpc_serves_loopback_beside_the_file(tmp_path) -> None:
-    from twin.recorder.rerun_sink import RerunSink
+    from twin.core.recorder.rerun_sink import RerunSink
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -371,7 +371,7 @@ def test_a_sweep_checks_its_policies(tmp_path) -> None:
 def test_a_vetoed_pairing_is_not_asked_again_at_every_step(tmp_path) -> None:
     """cautious.toml vetoes the last robot task while the resting hand stays near it: the pairing stays out of
     the rounds for VETO_HOLD_S (not re-proposed every 10 ms), and the deadlock names the supervisor."""
-    from twin.orchestrator import VETO_HOLD_S
+    from twin.core.orchestrator import VETO_HOLD_S
 
     folder = _policy_sweep(tmp_path, [str(ROOT / "sweeps" / "policies" / "cautious.toml")], 3, 200.0)
     (run,) = folder.glob("toybox_greedy-v1_s3_*")

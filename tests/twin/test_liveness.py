@@ -15,9 +15,9 @@ import pytest
 
 from planner import registry
 from planner.evaluator import run_planner
-from twin.orchestrator import Twin, TwinConfig
-from twin.scenario import load
-from twin.watchdog import ProgressWatchdog, StallLadder, aside_point, distance_to_segment
+from twin.core.components.liveness import ProgressWatchdog, StallLadder, aside_point, distance_to_segment
+from twin.core.orchestrator import Twin, TwinConfig
+from twin.core.scenario import load
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mcap_log import events  # noqa: E402

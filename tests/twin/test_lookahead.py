@@ -10,10 +10,10 @@ from cli_lines import one_line
 from planner.check import check_planner
 from planner.domain import Assignment
 from planner.registry import available_planners, load_class
+from twin.apps.generate import generate_product
 from twin.cli import main
-from twin.config import resolve
-from twin.generate import generate_product
-from twin.orchestrator import Twin
+from twin.core.config import resolve
+from twin.core.orchestrator import Twin
 
 FAST = {"k": 2, "horizon_s": 8.0}
 
@@ -30,7 +30,7 @@ def test_registered_through_the_entry_point_with_declared_keys(capsys):
     rows = {r["id"]: r for r in json.loads(capsys.readouterr().out)}
     keys = {k["name"] for k in rows["lookahead-v1"]["keys"]}
     assert {"base", "k", "horizon_s", "stop_penalty_s", "stop_time_weight", "violation_penalty_s"} <= keys
-    assert load_class("lookahead-v1").__module__ == "twin.lookahead"  # outside planner/, which knows no simulator
+    assert load_class("lookahead-v1").__module__ == "twin.apps.lookahead"  # outside planner/, which knows no simulator
 
 
 def test_the_evaluator_says_in_one_line_that_it_has_no_twin(capsys):
@@ -80,7 +80,7 @@ def test_branches_see_what_the_evaluator_cannot():
             return
         t.pause_at_round = None
         t.round_snapshot = t.snapshot()
-        from twin.branch import branch_kpis
+        from twin.core.branch import branch_kpis
 
         seen["kpis"] = branch_kpis(t, [[Assignment("B3", "human"), Assignment("S2", "robot")],
                                        [Assignment("S2", "human")]])

@@ -6,8 +6,8 @@ import json
 import sys
 from pathlib import Path
 
-from twin.events import CanFrame
-from twin.recorder.mcap_sink import McapSink
+from twin.core.events import CanFrame
+from twin.core.recorder.mcap_sink import McapSink
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mcap_log import messages  # noqa: E402

@@ -6,10 +6,10 @@ import json
 
 import pytest
 
+from twin.apps.reproduce import DIFFERS, NC, SAME, check_passes
 from twin.cli import main
-from twin.reproduce import DIFFERS, NC, SAME, check_passes
 
-# The paper values the acceptance rows must meet, copied here from the papers (not from twin/reproduce.py).
+# The paper values the acceptance rows must meet, copied here from the papers (not from twin/apps/reproduce.py).
 PAPER = {
     ("000", "screws the robot removes"): ["3", "4", "5", "7"],                               # 000 Fig. 11
     ("000", "rounds 1-5 (one task a round)"): "3R 1H 2H 4R 6H".split(),                       # 000 Fig. 11
@@ -98,9 +98,9 @@ def test_bad_paper_is_one_line_exit_2(tmp_path, capsys) -> None:
 def test_gantt_of_an_evaluator_result_is_the_reviews_chart(tmp_path, monkeypatch) -> None:
     """twin reproduce draws its Gantt charts with the review's renderer: moving hatched, then removing."""
     from planner.evaluator import run_planner
-    from twin import reproduce
+    from twin.apps import reproduce
+    from twin.core.scenario import load
     from twin.review import plots
-    from twin.scenario import load
 
     res = run_planner(load("stackelberg_case1").product, "nongame-v1", record_latency=False)
     drawn = []

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from twin.orchestrator import Twin, TwinConfig
-from twin.scenario import load
+from twin.core.orchestrator import Twin, TwinConfig
+from twin.core.scenario import load
 
 sys.path.insert(0, str(Path(__file__).parent))
 from webshot import chromium, screenshot  # noqa: E402
@@ -51,7 +51,7 @@ def _drawn(png: bytes) -> bool:
 
 
 def _table_share(img: np.ndarray) -> float:
-    """Share of the 3D view (the left 60 % of the page) in the table's wood brown (twin.cell.scene.RGBA_TABLE)."""
+    """Share of the 3D view (the left 60 % of the page) in the table's wood brown (twin.core.cell.scene.RGBA_TABLE)."""
     view = img[60:, : int(img.shape[1] * 0.6)]
     r, g, b = view[..., 0], view[..., 1], view[..., 2]
     brown = (r > g + 12) & (g > b + 10) & (r - b > 40) & (r > 60) & (r < 220)

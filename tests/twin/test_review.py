@@ -55,7 +55,7 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     base = tmp_path_factory.mktemp("review-runs")
     text = (ROOT / "twin/scenarios/toybox.toml").read_text()
     text = text.replace('name = "toybox"', 'name = "toybox_rusted"', 1)
-    # A quick hand (1 m/s): its share of the stop distance (v_h (T_r + T_s), twin/safety.py) exceeds the range
+    # A quick hand (1 m/s): its share of the stop distance (v_h (T_r + T_s), twin/core/components/safety.py) exceeds the range
     # the planner keeps, so the tool is stopped while the two work side by side.
     text = text.replace('[cell]\n', '[cell]\ncobot_may_remove_rusted = true\nhand_speed = 1.0\n', 1)
     text = text.replace("hazardous = true", 'condition = "rusted"\nhazardous = true', 1)

@@ -1,4 +1,4 @@
-"""The run-folder contract (twin/runfolder.py): never lost, never mixed, never outside where the user asked."""
+"""The run-folder contract (twin/core/runfolder.py): never lost, never mixed, never outside where the user asked."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from twin.runfolder import RunFolder, RunFolderError, safe_name
+from twin.core.runfolder import RunFolder, RunFolderError, safe_name
 
 ROOT = Path(__file__).resolve().parents[2]
 TWIN = str(Path(sys.executable).with_name("twin"))
@@ -269,8 +269,8 @@ def test_episode_ids_are_one_component() -> None:
 
 def test_an_interrupt_in_the_loop_waits_for_the_next_macro_step() -> None:
     """SIGINT during the co-simulation loop is deferred to a point where no record is half written."""
-    from twin.config import resolve
-    from twin.orchestrator import Twin
+    from twin.core.config import resolve
+    from twin.core.orchestrator import Twin
 
     sc, cfg = resolve("toybox", planner="greedy-v1", logging=False, rerun=False)
     twin = Twin(sc, cfg)

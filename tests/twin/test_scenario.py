@@ -10,7 +10,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from twin.scenario import SCENARIO_DIR, ScenarioError, find_cycle, from_dict, load, shipped_names
+from twin.core.scenario import SCENARIO_DIR, ScenarioError, find_cycle, from_dict, load, shipped_names
 
 
 def _base() -> dict:

@@ -1,4 +1,4 @@
-"""The digital shadow (twin.shadow): a recorded body track drives the human's ports instead of the FMU.
+"""The digital shadow (twin.core.shadow): a recorded body track drives the human's ports instead of the FMU.
 
 A run recorded with ``--record-body`` replays bit for bit with its track as the human; a BVH written here lands
 where its forward kinematics put it, and the hand's dwell at an ordered target completes the task; bad tracks
@@ -18,12 +18,12 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from cli_lines import one_line as _one_line  # noqa: E402
 
-from twin.body import BODY_POINTS  # noqa: E402
 from twin.cli import main
-from twin.config import resolve
-from twin.orchestrator import Twin
-from twin.scenario import load
-from twin.shadow import (
+from twin.core.body import BODY_POINTS  # noqa: E402
+from twin.core.config import resolve
+from twin.core.orchestrator import Twin
+from twin.core.scenario import load
+from twin.core.shadow import (
     BODY_COLUMNS,
     OUTPUT_COLUMNS,
     RecordingHuman,
@@ -110,7 +110,7 @@ def test_an_interrupted_run_leaves_its_track_closed_and_readable(tmp_path: Path)
 
 
 def test_the_recording_is_bit_exact_and_replays_row_by_row(tmp_path: Path) -> None:
-    from twin.human_fmu import HumanFMU, fmu_path
+    from twin.core.components.human import HumanFMU, fmu_path
 
     sc = load("toybox")
     c = sc.product.cell

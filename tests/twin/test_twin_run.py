@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 
 from planner.rules import may_do
-from twin.metrics import deterministic_view
-from twin.orchestrator import Twin, TwinConfig
-from twin.scenario import load
+from twin.core.metrics import deterministic_view
+from twin.core.orchestrator import Twin, TwinConfig
+from twin.core.scenario import load
 
 sys.path.insert(0, str(Path(__file__).parent))
 from mcap_log import events, messages, metadata  # noqa: E402

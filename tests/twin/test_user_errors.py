@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from twin.cli import main
-from twin.scenario import MAX_TASKS, find_cycle, from_dict
+from twin.core.scenario import MAX_TASKS, find_cycle, from_dict
 
 sys.path.insert(0, str(Path(__file__).parent))
 from cli_lines import one_line  # noqa: E402
@@ -225,7 +225,7 @@ def test_allow_partial_runs_and_says_so(tmp_path) -> None:
 
 def test_full_plan_has_no_missing(tmp_path) -> None:
     from planner import plan_file
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     p = load("toybox").product
     seq = [(t, "human" if t != "7" else "robot") for t in ("1", "2", "3", "4", "5", "6", "7")]
@@ -297,14 +297,14 @@ def test_every_user_error_derives_from_the_root() -> None:
     from planner.plan_file import PlanError
     from planner.predictor import PredictorError
     from planner.registry import PlannerError
+    from twin.apps.predictor_data import DataError
+    from twin.core.orchestrator import EmulatorUnavailable, TwinError
+    from twin.core.runfolder import DiskFull, RunFolderError
+    from twin.core.scenario import ScenarioError
     from twin.errors import UsageError
     from twin.experiment.backends import BackendError
     from twin.experiment.sweep import SweepError
-    from twin.orchestrator import EmulatorUnavailable, TwinError
-    from twin.predictor_data import DataError
     from twin.review.log import ReviewError
-    from twin.runfolder import DiskFull, RunFolderError
-    from twin.scenario import ScenarioError
 
     for cls in (BusConfigError, PlannerConfigError, StateFileError, ModelError, PickError, PlanError,
                 PredictorError, PlannerError, UsageError, BackendError, SweepError, EmulatorUnavailable, TwinError,

@@ -21,7 +21,7 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
         from rich.table import Table
 
-        from twin.bench import run_bench, table_rows, to_json
+        from twin.perf.bench import run_bench, table_rows, to_json
 
         err = Console(stderr=True)
         with err.status("benchmarking") as status:

@@ -9,8 +9,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from twin.apps.show import print_evaluation
 from twin.errors import fail
-from twin.show import print_evaluation
 
 console = Console()
 
@@ -22,7 +22,7 @@ def register(app: typer.Typer) -> None:
     @app.command("scenarios")
     def scenarios_cmd(as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table.")) -> None:
         """List the shipped scenarios with task counts."""
-        from twin.scenario import load, shipped_names
+        from twin.core.scenario import load, shipped_names
 
         rows = []
         for name in shipped_names():
@@ -53,8 +53,8 @@ def register(app: typer.Typer) -> None:
     @app.command("validate")
     def validate_cmd(files: list[Path] = typer.Argument(..., help="Scenario TOML files.")) -> None:
         """Check scenario files; one line per problem, exit 2 on any."""
-        from twin.cell.checks import check_operator_reach
-        from twin.scenario import ScenarioError, load_many
+        from twin.core.cell.checks import check_operator_reach
+        from twin.core.scenario import ScenarioError, load_many
 
         scs = load_many([str(f) for f in files])
         problems = [p for sc in scs for p in check_operator_reach(sc)]
@@ -65,7 +65,7 @@ def register(app: typer.Typer) -> None:
 
 
     def _load_scenario(name: str):
-        from twin.scenario import load
+        from twin.core.scenario import load
 
         return load(name)
 
@@ -90,7 +90,7 @@ def register(app: typer.Typer) -> None:
         """Run a planner in the fast kinematic evaluator; print the sequence, T and S."""
         from planner.evaluator import run_planner
         from planner.registry import load_class
-        from twin import options
+        from twin.core import options
 
         options.seed(seed)
         if predictor is not None:
@@ -105,7 +105,7 @@ def register(app: typer.Typer) -> None:
         if horizon is not None:
             config["horizon"] = horizon
         if getattr(load_class(planner), "produces_front", False):
-            from twin.front import plan_front
+            from twin.apps.front import plan_front
 
             plan_front(sc, planner, seed=seed, config=config, pick=pick, prefer=prefer, out=out, as_json=as_json,
                        failures=failures)

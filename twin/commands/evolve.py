@@ -212,9 +212,9 @@ def register(app: typer.Typer) -> None:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
         from planner.fdsp import FDSPPlanner, StateFileError, evolve, load_state, with_chance_of_failure
+        from twin.core.options import seed as check_seed
+        from twin.core.scenario import load
         from twin.errors import fail
-        from twin.options import seed as check_seed
-        from twin.scenario import load
 
         check_seed(seed)
         if episodes < 1:
@@ -227,7 +227,7 @@ def register(app: typer.Typer) -> None:
             fail(f"--penalty-cost: must be >= 0, got {penalty_cost}")
         sc = load(scenario)
         product = with_chance_of_failure(sc.product, _parse_cof(cof, sc.product.ids))
-        from twin.runfolder import safe_name
+        from twin.core.runfolder import safe_name
 
         out_dir = out or Path("logs") / "evolve" / safe_name(sc.name)
         config: dict[str, Any] = {"penalty_cost": penalty_cost, "handover_after": handover_after or None,

@@ -17,8 +17,8 @@ def register(app: typer.Typer) -> None:
     @fmu_app.command("path")
     def path_cmd() -> None:
         """Print the FMU a run uses; exit 2 with the reason when there is none."""
+        from twin.core.components.human import HumanFMUError, fmu_path
         from twin.errors import fail
-        from twin.human_fmu import HumanFMUError, fmu_path
 
         try:
             print(fmu_path())
@@ -28,8 +28,8 @@ def register(app: typer.Typer) -> None:
     @fmu_app.command("build")
     def build_cmd(force: bool = typer.Option(False, "--force", help="Rebuild even if up to date.")) -> None:
         """Compile the installed C sources into the per-user cache (needs gcc) and print its path."""
+        from twin.core.components.human import HumanFMUError, build_user_fmu
         from twin.errors import fail
-        from twin.human_fmu import HumanFMUError, build_user_fmu
 
         try:
             print(build_user_fmu(force=force))

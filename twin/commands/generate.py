@@ -1,4 +1,4 @@
-"""``twin generate``: a seeded product family as a valid scenario file (``twin.generate``)."""
+"""``twin generate``: a seeded product family as a valid scenario file (``twin.apps.generate``)."""
 
 from __future__ import annotations
 
@@ -11,14 +11,14 @@ def register(app: typer.Typer) -> None:
     @app.command("generate")
     def generate_cmd(
         family: str = typer.Option(..., "--family", "-f",
-                                   help="dense, hazard, dag, andor, sequential or mixed (see twin.generate)."),
+                                   help="dense, hazard, dag, andor, sequential or mixed (see twin.apps.generate)."),
         tasks: int = typer.Option(..., "--tasks", "-n", help="Number of tasks, 5-60."),
         seed: int = typer.Option(0, "--seed", help="Seed of the family's draws (same seed, same file)."),
         out: Path | None = typer.Option(None, "--out", "-o", help="Scenario file to write (default: stdout)."),
     ) -> None:
         """Write a generated product (on the table, inside the UR5's reach) as a scenario TOML file."""
+        from twin.apps.generate import GenerateError, generate
         from twin.errors import fail
-        from twin.generate import GenerateError, generate
 
         try:
             text = generate(family, tasks, seed)

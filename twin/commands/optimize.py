@@ -30,9 +30,9 @@ def register(app: typer.Typer) -> None:
         """Optimise the utility weights for T and S with PSO-Pareto; write the front, plots and a report."""
         from pathlib import Path
 
+        from twin.core.options import seed as check_seed
+        from twin.core.scenario import load
         from twin.errors import fail
-        from twin.options import seed as check_seed
-        from twin.scenario import load
 
         check_seed(seed)
         if planner not in WEIGHTED_PLANNERS:
@@ -47,7 +47,7 @@ def register(app: typer.Typer) -> None:
         if runs < 0:
             fail(f"--runs: must be >= 0, got {runs}")
         sc = load(scenario)
-        from twin.runfolder import safe_name
+        from twin.core.runfolder import safe_name
 
         out = Path(report) if report else Path("logs") / "optimize" / safe_name(f"{sc.name}-{planner}-s{seed}")
         if out.exists() and not out.is_dir():
@@ -59,7 +59,7 @@ def register(app: typer.Typer) -> None:
                                    workers=workers, runs=runs, compare=compare)
         except NotApplicable as exc:
             fail(f"{sc.name}: {planner} not applicable: {exc}")
-        from twin.show import console
+        from twin.apps.show import console
 
         console.print(f"Pareto set: {summary['front_size']} solutions, T {summary['t_range'][0]:.1f}-"
                       f"{summary['t_range'][1]:.1f} s, S {summary['s_range'][0]:.3f}-{summary['s_range'][1]:.3f}; "

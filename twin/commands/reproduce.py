@@ -1,4 +1,4 @@
-"""``twin reproduce``: the papers' reported cases beside ours, one report per paper (see :mod:`twin.reproduce`)."""
+"""``twin reproduce``: the papers' reported cases beside ours, one report per paper (see :mod:`twin.apps.reproduce`)."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ def register(app: typer.Typer) -> None:
         out: Path = typer.Option(Path("logs") / "reproduce", "--out", help="Output folder (one sub-folder per paper)."),
     ) -> None:
         """Run each paper's cases; write report.md, report.html, report.json and pictures per paper."""
+        from twin.apps.reproduce import DIFFERS, NC, PAPERS, SAME, reproduce
+        from twin.apps.show import console
         from twin.errors import fail
-        from twin.reproduce import DIFFERS, NC, PAPERS, SAME, reproduce
-        from twin.show import console
 
         papers = list(PAPERS) if paper == "all" else [paper]
         if any(p not in PAPERS for p in papers):

@@ -70,9 +70,9 @@ def register(app: typer.Typer) -> None:
                                                       "default $HRC_TWIN_CONTROL_TOKEN)."),
     ) -> None:
         """Co-simulate the cell: MuJoCo UR5, human FMU, CAN screwdriver; write MCAP, Rerun and summary.json."""
-        from twin import options
+        from twin.apps.runner import parse_params, run_twin
+        from twin.core import options
         from twin.errors import fail
-        from twin.runner import parse_params, run_twin
 
         if plan is not None and planner not in (None, "fixed-plan-v1"):
             fail("--plan and --planner: give one of them (a plan runs with fixed-plan-v1)")
@@ -127,7 +127,7 @@ def register(app: typer.Typer) -> None:
 
 
 def _record_body(path: Path | None, fail) -> dict[str, str]:
-    """``--record-body FILE.csv`` as the TwinConfig field (twin.shadow.RecordingHuman), checked."""
+    """``--record-body FILE.csv`` as the TwinConfig field (twin.core.shadow.RecordingHuman), checked."""
     if path is None:
         return {}
     if path.suffix.lower() != ".csv":

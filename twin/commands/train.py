@@ -27,8 +27,8 @@ def register(app: typer.Typer) -> None:
                                     "gives bit-identical weights run to run; the small CNN gains little from more."),
     ) -> None:
         """Train the CNN human-behaviour predictor (000 Sec. III-B) on the human FMU's stand-by moves."""
+        from twin.core.options import seed as check_seed
         from twin.errors import fail
-        from twin.options import seed as check_seed
 
         check_seed(seed)
         if samples < 200:
@@ -43,7 +43,7 @@ def register(app: typer.Typer) -> None:
         if out.suffix != ".pt":
             fail(f"--out: {out}: expected a .pt file")
         if fmu is None:
-            from twin.human_fmu import HumanFMUError, fmu_path
+            from twin.core.components.human import HumanFMUError, fmu_path
 
             try:
                 fmu = fmu_path()
@@ -105,7 +105,7 @@ def run_training(samples: int, seed: int, out: Path, epochs: int, fmu: Path,
     from planner.predictor.base import COMFORT_DISTANCE, STANDBY_DISTANCE
     from planner.predictor.cnn import IMAGE_LAYOUT, DirectionCNN, save_checkpoint
     from planner.predictor.train import confusion, predict_labels, train
-    from twin.predictor_data import generate
+    from twin.apps.predictor_data import generate
 
     t_start = time.perf_counter()
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

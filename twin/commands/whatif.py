@@ -1,4 +1,4 @@
-"""``twin whatif``: replay a recorded run to a round and branch it with another decision (twin.whatif)."""
+"""``twin whatif``: replay a recorded run to a round and branch it with another decision (twin.apps.whatif)."""
 
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ def register(app: typer.Typer) -> None:
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
         from rich.table import Table
 
-        from twin.runner import parse_params
-        from twin.whatif import _rows, execute, prepare
+        from twin.apps.runner import parse_params
+        from twin.apps.whatif import _rows, execute, prepare
 
         console = Console(stderr=True)
         req = prepare(run, out, at_round=at_round, at_time=at_time, assign=assign, planner=planner,

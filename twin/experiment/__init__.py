@@ -14,10 +14,10 @@ bundles at the end of every invocation.
 from __future__ import annotations
 
 from twin.experiment.backends import RAY_HINT, BackendError
-from twin.experiment.bench import bench_sweep
 from twin.experiment.results import WALL_CLOCK_COLUMNS, deterministic_columns
 from twin.experiment.runner import SweepReport, run_sweep
 from twin.experiment.sweep import Episode, Sweep, SweepError, load_sweep
+from twin.perf.sweep import bench_sweep
 
 __all__ = ["RAY_HINT", "WALL_CLOCK_COLUMNS", "BackendError", "Episode", "Sweep", "SweepError", "SweepReport",
            "bench_sweep", "deterministic_columns", "load_sweep", "run_sweep"]

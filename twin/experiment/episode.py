@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from twin.components.state import EndReason
+from twin.core.components.state import EndReason
 from twin.experiment.sweep import Episode
 
 SUMMARY = "summary.json"
@@ -52,7 +52,7 @@ def is_finished(ep: Episode) -> bool:
 
 
 def _write_summary(out_dir: Path, summary: dict[str, Any]) -> None:
-    from twin.runlog import write_summary
+    from twin.core.runlog import write_summary
 
     write_summary(out_dir, summary, default=_finite)
 
@@ -93,8 +93,8 @@ def run_episode(spec: dict[str, Any]) -> dict[str, Any]:
 
 
 def _run_twin(ep: Episode) -> dict[str, Any]:
-    from twin.config import resolve
-    from twin.orchestrator import Twin
+    from twin.core.config import resolve
+    from twin.core.orchestrator import Twin
 
     # The in-process emulator on a virtual bus of its own (resolve's default): episodes never hear each other.
     sc, cfg = resolve(ep.scenario_ref, planner=ep.planner, predictor=ep.params.get("predictor"), seed=ep.seed,
@@ -137,7 +137,7 @@ class KeptTwin:
                                                                                 default=str))
 
     def take(self, sc, cfg, out: Path, run_id: str):
-        from twin.orchestrator import Twin
+        from twin.core.orchestrator import Twin
 
         key = self._key(sc, cfg)
         if self.twin is not None and key == self.key:
@@ -201,7 +201,7 @@ def _run_supervised(twin, policy_path: str) -> dict[str, Any]:
 
 def _run_evaluator(ep: Episode) -> dict[str, Any]:
     from planner.evaluator import run_planner
-    from twin.scenario import load, with_cell
+    from twin.core.scenario import load, with_cell
 
     sc = load(ep.scenario_ref)
     if "mode" in ep.params:

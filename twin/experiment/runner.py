@@ -8,10 +8,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from twin.core.runfolder import sigterm_as_interrupt
 from twin.experiment import backends, results
 from twin.experiment.episode import is_finished
 from twin.experiment.sweep import Episode, Sweep, load_sweep
-from twin.runfolder import sigterm_as_interrupt
 
 
 @dataclass

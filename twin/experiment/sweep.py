@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from twin.scenario import ScenarioError, read_toml
+from twin.core.scenario import ScenarioError, read_toml
 
 ENGINES = ("twin", "evaluator")
 MODES = ("parallel", "sequential")
@@ -66,7 +66,7 @@ class Episode:
     id: str
     engine: str
     scenario: str  # the product's name
-    scenario_ref: str  # shipped name or absolute path, as ``twin.scenario.load`` takes it
+    scenario_ref: str  # shipped name or absolute path, as ``twin.core.scenario.load`` takes it
     planner: str
     seed: int
     params: dict[str, Any]
@@ -128,7 +128,7 @@ class Sweep:
 
 def episode_id(scenario: str, planner: str, seed: int, params: dict[str, Any]) -> str:
     """``<scenario>_<planner>_s<seed>[_<key>=<value>...]``: ids use hyphens, so underscores separate fields."""
-    from twin.runfolder import safe_name
+    from twin.core.runfolder import safe_name
 
     # The product name is the user's: one sanitised path component (no "..", no leading dot).
     parts = [safe_name(scenario), planner, f"s{seed}"] + [f"{k}={Path(v).stem if k == 'supervisor' else v}"
@@ -289,7 +289,7 @@ def from_dict(data: dict[str, Any], label: str, path: Path, text: str = "", *,
             bad(f"scenarios[{i}]", f"no such file or shipped scenario {ref!r} (paths are relative to the sweep "
                 "file; `twin scenarios` lists the shipped ones)")
             continue
-        from twin.scenario import load
+        from twin.core.scenario import load
 
         try:
             sc = load(resolved)
@@ -382,7 +382,7 @@ def _resolve_policy(ref: Any, sweep_path: Path, bad, j: int) -> str | None:
 
 def _resolve_scenario(ref: str, sweep_path: Path) -> str | None:
     """A shipped name stays a name; a path is taken relative to the sweep file and made absolute."""
-    from twin.scenario import SCENARIO_DIR
+    from twin.core.scenario import SCENARIO_DIR
 
     candidate = Path(ref)
     if not candidate.is_absolute():

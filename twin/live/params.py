@@ -3,7 +3,7 @@
 Names as in ISO/TS 15066 and 001: ``T_r`` reaction time, ``T_s`` stopping
 time, ``C`` intrusion distance, ``Z`` the position uncertainties Z_d + Z_r
 (the protective separation distance, ISO/TS 15066:2016 Eq. 1, see
-``twin.safety``), and the operator's safety ranges ``SR1`` / ``SR2``
+``twin.core.components.safety``), and the operator's safety ranges ``SR1`` / ``SR2``
 (001, Eq. (1)). A value outside its range, or an SR2 below SR1, is refused.
 """
 

@@ -84,7 +84,7 @@ class Policy:
 
 
 def load_policy(path: str | Path) -> Policy:
-    from twin.scenario import read_toml
+    from twin.core.scenario import read_toml
 
     path = Path(path)
     data, _ = read_toml(path, str(path), PolicyError)

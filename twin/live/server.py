@@ -51,10 +51,10 @@ from foxglove.websocket import (
 )
 from mcap_protobuf.schema import build_file_descriptor_set
 
+from twin.core.recorder.mcap_sink import JSON_SCHEMAS, PROTOBUF_TOPICS
 from twin.live.access import LOOPBACK, SHARED, TOKEN, Access, is_loopback, normal_address
 from twin.live.params import PARAMS
 from twin.live.session import OPS, Supervision
-from twin.recorder.mcap_sink import JSON_SCHEMAS, PROTOBUF_TOPICS
 
 SERVICE_OPS = ("approve", "veto", "reassign", "pause", "resume", "hazard", "param")
 COMMAND_TOPIC = "/supervisor/command"
@@ -83,7 +83,8 @@ WHATIF_RESPONSE_SCHEMA = {"type": "object", "properties": {
     **RESPONSE_SCHEMA["properties"], "branches": {"type": "array", "items": {"type": "object", "properties": {
         "assignments": {"type": "array", "items": _ASSIGNMENT}, "makespan_to_go_s": {"type": "number"},
         "protective_stops": {"type": "integer"}, "time_in_stop_s": {"type": "number"},
-        "violations": {"type": "integer"}, "tasks_done": {"type": "integer"}, "finished": {"type": "boolean"}}}}}}
+        "violations": {"type": "integer"}, "tasks_done": {"type": "integer"}, "finished": {"type": "boolean"},
+        "end": {"type": "string"}}}}, "horizon_s": {"type": ["number", "null"]}}}
 
 
 def mcap_schemas() -> dict[str, tuple[str, Schema]]:

@@ -39,7 +39,7 @@ from typing import Any
 
 from planner import rules
 from planner.domain import Assignment
-from twin.events import SupervisorAction
+from twin.core.events import SupervisorAction
 from twin.live.access import is_loopback
 from twin.live.params import PARAMS, check
 
@@ -162,7 +162,7 @@ class Supervision:
 
     # -- wiring ---------------------------------------------------------------------------
     def attach(self, twin) -> None:
-        """Supervise ``twin``: it calls this object's hooks with its narrow port (twin.components.port), the
+        """Supervise ``twin``: it calls this object's hooks with its narrow port (twin.core.components.port), the
         only handle this object keeps of it."""
         self._twin = twin.attach_supervisor(self)
         self._twin.keep_round_snapshots()  # /supervisor/whatif forks the run from before the pending round

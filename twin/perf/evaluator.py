@@ -16,7 +16,7 @@ import time
 
 from planner.evaluator import evaluate
 from planner.registry import make
-from twin.scenario import load
+from twin.core.scenario import load
 
 
 def time_episode(scenario: str = "hdd", planner_id: str = "greedy-v1", repeat: int = 500) -> dict:

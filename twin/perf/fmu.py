@@ -5,7 +5,7 @@ Three paths, measured in the same run so their ratios mean something:
 * ``ctypes``: fmpy's typed ctypes functions called directly with preallocated
   arrays (no Python wrapper; what the install notes measured as 2.1 us);
 * ``fmu2slave``: fmpy's ``FMU2Slave.setReal`` / ``doStep`` / ``getReal``;
-* ``human_fmu``: :class:`twin.human_fmu.HumanFMU` ``set_inputs`` / ``do_step`` /
+* ``human_fmu``: :class:`twin.core.components.human.HumanFMU` ``set_inputs`` / ``do_step`` /
   ``outputs`` (which returns all 15 outputs, reals and integers, as a
   NamedTuple; its inner loop calls untyped function pointers with ready-made
   ctypes arguments, so it can beat the ``ctypes`` path).
@@ -29,7 +29,7 @@ import fmpy
 from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2ValueReference
 from fmpy.model_description import read_model_description
 
-from twin.human_fmu import HumanFMU, fmu_path
+from twin.core.components.human import HumanFMU, fmu_path
 
 H = 0.01
 ROBOT = ("robot_x", "robot_y", "robot_z")

@@ -92,7 +92,7 @@ def _stats(lat: tuple[np.ndarray, np.ndarray]) -> dict[str, float]:
 
 
 def latency(episodes: int = 30) -> dict[str, Any]:
-    from twin.scenario import load
+    from twin.core.scenario import load
 
     hdd = load("hdd").product
     big = random_product(50, seed=50)
@@ -117,8 +117,8 @@ def latency(episodes: int = 30) -> dict[str, Any]:
 
 
 def _no_fmu() -> dict[str, str] | None:
-    """``{"skipped": why}`` where no human-motion FMU is found (``twin.human_fmu.fmu_path``), else None."""
-    from twin.human_fmu import HumanFMUError, fmu_path
+    """``{"skipped": why}`` where no human-motion FMU is found (``twin.core.components.human.fmu_path``), else None."""
+    from twin.core.components.human import HumanFMUError, fmu_path
 
     try:
         fmu_path()
@@ -133,7 +133,7 @@ def cnn(scenes: int = 3000, seed: int = 20261212) -> dict[str, Any]:
 
     from planner.predictor.cnn import CNNPredictor, to_tensor
     from planner.predictor.train import predict_labels
-    from twin.predictor_data import generate
+    from twin.apps.predictor_data import generate
 
     if (missing := _no_fmu()) is not None:
         return missing
@@ -167,10 +167,10 @@ def twin_rounds(seeds: int = 2, planners: tuple[str, ...] = ("greedy-v1", "rhc-v
     where rule-v1 and the FMU agree by construction.
     """
     from planner.predictor import make_predictor
-    from twin.components.ledger import TaskLedger
-    from twin.config import resolve
-    from twin.orchestrator import Twin
-    from twin.scenario import load, shipped_names
+    from twin.core.components.ledger import TaskLedger
+    from twin.core.config import resolve
+    from twin.core.orchestrator import Twin
+    from twin.core.scenario import load, shipped_names
 
     if (missing := _no_fmu()) is not None:
         return missing

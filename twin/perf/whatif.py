@@ -1,6 +1,6 @@
 """What-if speed for ``twin bench``: the whole twin's snapshot plus restore, and a branch against bare physics.
 
-``fork_ms`` is one snapshot and one restore of the whole run (twin.context), at the middle round of an hdd
+``fork_ms`` is one snapshot and one restore of the whole run (twin.core.context), at the middle round of an hdd
 run, the median of ``repeats``. ``branch_ratio`` is a branch with recording off, rolled from there to the end
 (restore, then the loop), against bare lock-step physics of the same simulated span (``mj_step`` every 2 ms),
 each the fastest of three in this process.
@@ -14,9 +14,9 @@ from typing import Any
 
 
 def bench_whatif(scenario: str = "hdd", planner: str = "greedy-v1", repeats: int = 200) -> dict[str, Any]:
-    from twin.config import resolve
-    from twin.master import PAUSED
-    from twin.orchestrator import Twin
+    from twin.core.config import resolve
+    from twin.core.master import PAUSED
+    from twin.core.orchestrator import Twin
 
     sc, cfg = resolve(scenario, planner=planner, logging=False, rerun=False)
     probe = Twin(sc, cfg).run()
@@ -49,7 +49,7 @@ def bench_whatif(scenario: str = "hdd", planner: str = "greedy-v1", repeats: int
                 reason = tw._tick()
             walls.append(time.perf_counter() - t0)
             span = tw.n * tw.h - snap.t_s
-        from twin.bench import _bare_mj_step
+        from twin.perf.bench import _bare_mj_step
 
         bare = _bare_mj_step(scenario, span)
         branch_wall = min(walls)

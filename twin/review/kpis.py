@@ -2,7 +2,7 @@
 
 Every ``summary.json`` key is rebuilt from the logged events on the
 simulator's integer step grid (``t = n * h``), mirroring how
-:class:`twin.metrics.RunMetrics` accumulates them during the run:
+:class:`twin.core.metrics.RunMetrics` accumulates them during the run:
 
 - ``assignments``: one entry per ``task_finished`` / ``task_failed``, in the
   order the tasks ended, with the start time the event carries;

@@ -243,7 +243,7 @@ def _decode_tf(log_time: int, data: bytes) -> TfSample:
 
 
 def _state_of(rgba: tuple[float, float, float, float]) -> str:
-    from twin.recorder.mcap_sink import STATE_COLOURS
+    from twin.core.recorder.mcap_sink import STATE_COLOURS
 
     best, dist = "pending", math.inf
     for name, col in STATE_COLOURS.items():
