@@ -14,8 +14,9 @@ from planner.evaluator import run_planner
 from twin.cli import main
 from twin.core.orchestrator import Twin, TwinConfig
 from twin.core.scenario import load
-from twin.experiment import bench_sweep, deterministic_columns, load_sweep, run_sweep
+from twin.experiment import deterministic_columns, load_sweep, run_sweep
 from twin.experiment.episode import is_finished
+from twin.perf.sweep import bench_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "sweeps" / "scenarios" / "screws3.toml"

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import base64
 import json
-import re
 import socket
 import subprocess
 import sys
@@ -20,6 +19,7 @@ from twin.live.params import check
 from twin.live.policy import PolicyError, load_policy, plan_requests, policy_from_dict
 
 sys.path.insert(0, str(Path(__file__).parent))
+from live_wait import approve_rest, start_live, stop  # noqa: E402
 from live_wait import next_pending as _next_pending  # noqa: E402
 from mcap_log import events, messages, metadata  # noqa: E402
 
@@ -28,17 +28,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _start_live(out: Path, *extra: str) -> tuple[subprocess.Popen, str]:
-    cmd = [*TWIN, "run", "-s", "toybox", "-p", "greedy-v1", "--out", str(out), "-q", "--live", "--port", "0",
-           "--rerun-port", "0", *extra]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = []
-    for line in proc.stderr:
-        lines.append(line)
-        m = re.search(r"ws://127\.0\.0\.1:\d+", line)
-        if m:
-            return proc, m.group(0)
-    proc.wait(30)
-    raise AssertionError(f"no live address; stderr: {''.join(lines)}")
+    return start_live(out, *extra)
 
 
 def _mcap_schemas(path: Path) -> dict[str, tuple[str, str, str, bytes]]:
@@ -94,16 +84,12 @@ def supervised_run(tmp_path_factory):
         r["resume"] = c.call("/supervisor/resume", {})
         got["tf"] = [m for m in c.inbox if m[0] == "/tf"][:3]
         got["decisions"] = [m for m in c.inbox if m[0] == "/planner/decision"]
-        # approve the rest until the run ends
-        while (p := _next_pending(c, seen, timeout=120)) is not None:
-            c.call("/supervisor/approve", {"round": p["round"]})
+        approve_rest(c, seen)  # until the run ends
         got["services"] = set(c.services)
         c.close()
         proc.wait(120)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop(proc)
     got["rc"] = proc.returncode
     got["stderr"] = proc.stderr.read()
     got["out"] = out

@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
+from live_wait import start_live  # noqa: E402
 from mcap_log import messages  # noqa: E402
 
 TWIN = [sys.executable, "-m", "twin.cli"]
@@ -93,20 +94,6 @@ def _one(lines: list[dict], event: str, **match) -> dict:
     return found[0]
 
 
-def _start_live(out: Path, *extra: str) -> tuple[subprocess.Popen, str]:
-    cmd = [*TWIN, "run", "-s", "toybox", "-p", "greedy-v1", "--out", str(out), "-q", "--live", "--port", "0",
-           "--rerun-port", "0", *extra]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    lines = []
-    for line in proc.stderr:
-        lines.append(line)
-        m = re.search(r"ws://127\.0\.0\.1:\d+", line)
-        if m:
-            return proc, m.group(0)
-    proc.wait(30)
-    raise AssertionError(f"no live address; stderr: {''.join(lines)}")
-
-
 # What a supervisor does from a tool built on the reference client: parameters (the param service, read back,
 # setParameters, one out of range), a what-if of the pending decision, a veto, an approve, a request the server
 # cannot read, then approve the rest.
@@ -128,7 +115,7 @@ STEPS = [
 @pytest.fixture(scope="module")
 def ts_run(ts_client_installed, tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("live-ts") / "run"
-    proc, url = _start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120", "--max-sim-time", "20")
+    proc, url = start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120", "--max-sim-time", "20")
     try:
         rc, lines, err = ts_client(url, STEPS, "--subscribe", "/kpi,/tf", "--name", "ts-client")
         proc.wait(120)

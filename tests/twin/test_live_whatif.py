@@ -7,16 +7,15 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-from live_wait import next_pending  # noqa: E402
+from live_wait import approve_rest, next_pending, start_live, stop  # noqa: E402
 from mcap_log import events  # noqa: E402
-from test_live import _start_live  # noqa: E402
 
 from twin.live.client import FoxgloveClient  # noqa: E402
 
 
 def test_whatif_answers_with_each_branch_and_the_proposed_one_is_the_future(tmp_path):
     out = tmp_path / "run"
-    proc, url = _start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120")
+    proc, url = start_live(out, "--speed", "0", "--supervise", "--supervise-timeout", "120")
     seen: set[int] = set()
     try:
         c = FoxgloveClient(url, name="what-if supervisor")
@@ -32,14 +31,11 @@ def test_whatif_answers_with_each_branch_and_the_proposed_one_is_the_future(tmp_
         horizon = c.call("/supervisor/whatif", {"round": p["round"], "horizon_s": 3.0})
         fork_t = p["t_s"]
         c.call("/supervisor/approve", {"round": p["round"]})
-        while (p := next_pending(c, seen, timeout=120)) is not None:
-            c.call("/supervisor/approve", {"round": p["round"]})
+        approve_rest(c, seen)
         c.close()
         proc.wait(120)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        stop(proc)
     assert proc.returncode == 0, proc.stderr.read()
     assert asked["ok"], asked
     branches = asked["branches"]

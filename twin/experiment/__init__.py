@@ -17,7 +17,6 @@ from twin.experiment.backends import RAY_HINT, BackendError
 from twin.experiment.results import WALL_CLOCK_COLUMNS, deterministic_columns
 from twin.experiment.runner import SweepReport, run_sweep
 from twin.experiment.sweep import Episode, Sweep, SweepError, load_sweep
-from twin.perf.sweep import bench_sweep
 
 __all__ = ["RAY_HINT", "WALL_CLOCK_COLUMNS", "BackendError", "Episode", "Sweep", "SweepError", "SweepReport",
-           "bench_sweep", "deterministic_columns", "load_sweep", "run_sweep"]
+           "deterministic_columns", "load_sweep", "run_sweep"]

@@ -211,7 +211,7 @@ def run_bench(all_figures: bool = False, progress: ProgressFn | None = None, sce
         say("MCAP messages per second")
         res["mcap"] = _mcap_rate()
         try:
-            from twin.experiment import bench_sweep
+            from twin.perf.sweep import bench_sweep
         except ImportError:
             res["sweep"] = {"skipped": "twin.experiment not available"}
         else:
