@@ -159,3 +159,21 @@ def test_a_sweep_worker_reuses_its_twin_across_planners(tmp_path):
     fresh = Twin(sc, cfg, run_id="toybox_rhc-v1_s0").run()
     assert deterministic_view({k: v for k, v in got.items() if k not in ("episode", "engine")}) == \
         deterministic_view(fresh)
+
+
+@pytest.mark.parametrize("planner", golden.PLANNERS)
+@pytest.mark.parametrize("scenario", golden.shipped())
+def test_a_fork_between_rounds_continues_exactly(scenario, planner, tmp_path):
+    """Forked at a macro step in the middle of the run, wherever the arm and the hand are (mid-move, mid-job):
+    the fork's log is the uninterrupted run's, topic by topic."""
+    sc, cfg = resolve(scenario, planner=planner, rerun=False)
+    ref = Twin(sc, cfg, tmp_path / "ref", run_id="r").run()
+    memory = MemorySink()
+    run = Twin(sc, cfg, None, run_id="r", sinks=[memory])
+    run.pause_at_step = int(round(0.6 * ref["sim_time_s"] / cfg.macro_step))
+    forks = []
+    run.run(on_pause=lambda tw: forks.append(tw.fork(tw.snapshot(), out_dir=tmp_path / "fork", prefix=memory.mark(),
+                                                      run_id="r")))
+    assert len(forks) == 1
+    forks[0].run()
+    assert topic_hashes(tmp_path / "fork" / "run.mcap") == topic_hashes(tmp_path / "ref" / "run.mcap")
