@@ -342,21 +342,13 @@ def _check_assign(tw, forced: list[Assignment]) -> None:
 
 
 def _stops(memory) -> list[tuple[float, float]]:
-    out: list[tuple[float, float]] = []
-    start = None
-    end = 0.0
-    for t, r in memory.events():
-        end = t
-        if getattr(r, "kind", "") != "protective_stop":
-            continue
-        if r.active and start is None:
-            start = t
-        elif not r.active and start is not None:
-            out.append((start, t))
-            start = None
-    if start is not None:
-        out.append((start, end))
-    return out
+    """The protective stops a run's memory sink heard, a stop still on at the end closed there."""
+    from twin.review.kpis import stop_intervals_of
+
+    events = memory.events()
+    end = events[-1][0] if events else 0.0
+    stops = [{"t_s": t, "active": r.active} for t, r in events if getattr(r, "kind", "") == "protective_stop"]
+    return [(a, end if b is None else b) for a, b in stop_intervals_of(stops)]
 
 
 # -- the report --------------------------------------------------------------------------------------------

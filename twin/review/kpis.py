@@ -126,9 +126,14 @@ def violations(log: RunLog) -> list[dict[str, Any]]:
 
 def stop_intervals(log: RunLog) -> list[tuple[float, float | None]]:
     """Protective stops as ``(start_s, end_s)``; ``end_s`` is None for a stop still on at the end."""
+    return stop_intervals_of(log.of_kind("protective_stop"))
+
+
+def stop_intervals_of(stops) -> list[tuple[float, float | None]]:
+    """:func:`stop_intervals` of ``protective_stop`` records (``t_s``, ``active``) in their order."""
     out: list[tuple[float, float | None]] = []
     start = None
-    for e in log.of_kind("protective_stop"):
+    for e in stops:
         if e["active"] and start is None:
             start = e["t_s"]
         elif not e["active"] and start is not None:
