@@ -262,11 +262,12 @@ def test_a_port_its_object_lacks_is_refused(wired) -> None:
     from twin.core.diagram import build_twin_diagram
 
     link = wired["screwdriver"]
-    no_frames = SimpleNamespace(**{m: getattr(link, m) for m in ("due", "exchange_between", "next_step", "action")})
+    no_frames = SimpleNamespace(**{m: getattr(link, m) for m in ("due", "exchange", "exchange_between", "next_step",
+                                                                 "action")})
     with pytest.raises(WiringError) as exc:
         build_twin_diagram({**wired, "screwdriver": no_frames})
     msg = str(exc.value)
-    assert "screwdriver: output port 'frames' is carried by exchange, which SimpleNamespace lacks" in msg
+    assert msg == "screwdriver: output port 'frames' is carried by frames, which SimpleNamespace lacks"
     a = ComponentSpec("a", ("x",), ("y",), "once", via={"x": "take", "y": "cell.give", "z": "z"})
     with pytest.raises(WiringError) as exc:
         DiagramBuilder().add(a, SimpleNamespace(take=print, cell=None)).connect("a.y", "a.x").build()
@@ -304,3 +305,64 @@ def test_injected_components_are_the_ones_the_run_uses() -> None:
     humans = sum(1 for a in s["assignments"] if a["worker"] == "human")
     assert humans > 0 and calls["predict"] == humans and human.done == humans
     assert twin.human.hand == tuple(human.p)  # the hand the twin last saw is the scripted one
+
+
+# -- the diagram carries the values ------------------------------------------------------------
+class RaisedTool:
+    """A component between the robot's tool position and the human's input: the tool 0.5 m higher."""
+
+    SPEC = ComponentSpec("raise", ("tcp",), ("tool",), "whenever its output is read",
+                         via={"tcp": "tool", "tool": "tool()"})
+
+    def __init__(self) -> None:
+        self.u = None
+        self.given: list[float] = []
+
+    def bind(self, u, send) -> None:
+        self.u = u
+
+    def tool(self):
+        p = np.asarray(self.u.tcp(), dtype=float) + (0.0, 0.0, 0.5)
+        self.given.append(float(p[2]))
+        return p
+
+
+def test_a_rewired_input_is_what_its_reader_gets(monkeypatch) -> None:
+    """The human reads its tool position along its wire: put a component on that wire and the FMU gets the
+    component's value (a human that read the robot directly would get the tool 0.5 m lower)."""
+    from twin.core import diagram
+
+    raised = RaisedTool()
+    wiring = (*(w for w in TWIN_WIRING if w != ("robot.tcp", "human.tool_position")),
+              ("robot.tcp", "raise.tcp"), ("raise.tool", "human.tool_position"))
+    monkeypatch.setattr(diagram, "TWIN_WIRING", wiring)
+    build = diagram.build_twin_diagram
+    monkeypatch.setattr(diagram, "build_twin_diagram",
+                        lambda systems: build({**systems, "raise": raised}, extra_specs=[RaisedTool.SPEC]))
+    sc, cfg = resolve("toybox", logging=False, max_sim_time=20.0)
+    twin = Twin(sc, cfg)
+    assert twin.diagram.feeds("human.tool_position") == "raise.tool"
+    fmu = twin.human.fmu
+    got: list[float] = []
+    set_inputs = fmu.set_inputs
+
+    def recording(**kw):
+        if "robot_z" in kw:
+            got.append(float(kw["robot_z"]))
+        return set_inputs(**kw)
+
+    fmu.set_inputs = recording
+    twin.run()
+    # Every tool height the FMU was given is one the component gave (a catch-up and the step share one reading).
+    assert got and raised.given and set(got) <= set(raised.given)
+    assert min(got) > float(twin.robot.tcp()[2]) + 0.2  # none of them is the robot's own tool height
+
+
+def test_an_event_output_cannot_feed_a_sampled_input(wired) -> None:
+    wiring = (*(w for w in TWIN_WIRING if w[1] != "human.tool_position"), ("ledger.order", "human.tool_position"))
+    b = DiagramBuilder()
+    for spec in SPECS.values():
+        b.add(spec, wired[spec.name])
+    with pytest.raises(WiringError) as exc:
+        b.connect_all(wiring).build()
+    assert str(exc.value) == "wire ledger.order -> human.tool_position joins an event to a sampled value port"

@@ -317,7 +317,7 @@ def twin_context(twin) -> Context:
                                shallow=("assignments", "rounds", "violations", "prediction_error")))
     # The human: the component's view of it, and the model behind it.
     h = twin.human
-    ctx.add("human", h, Part(keys=("t", "inputs_seen", "out", "hand", "body", "body_version", "do_steps")))
+    ctx.add("human", h, Part(keys=("t", "inputs_seen", "out", "hand", "body", "body_version", "tasks_done", "do_steps")))
     fmu = h.fmu
     if callable(getattr(fmu, "serialize", None)) and callable(getattr(fmu, "deserialize", None)):
         ctx.add("fmu", fmu, Part(keys=("input_version",), save=_save_fmu, load=_load_fmu))
@@ -332,7 +332,7 @@ def twin_context(twin) -> Context:
     ctx.add("proximity", cell.proximity, Part(keys=(
         "queries", "body", "_a", "_b", "_centre", "_half", "_hand", "_posed", "_prev", "_base", "_odo_h", "_odo_r",
         "_last_pair", "_last_hand", "_radius")))
-    ctx.add("robot", twin.robot, Part(keys=("result",)))
+    ctx.add("robot", twin.robot, Part(keys=("result", "ended", "tcp_sample")))
     ex = twin.robot.executor
     ctx.add("executor", ex, Part(keys=("_phase", "_task", "_tool", "_q_approach", "_line", "_outcome",
                                        "_tool_outcome")))
@@ -342,7 +342,7 @@ def twin_context(twin) -> Context:
                                      "_s", "_last", "_speed_of", "_speed", "_clock_calc"), save=_save_motion, load=_load_motion))
     # The CAN link: both nodes' state and the frames on the wire between two exchanges.
     link = twin.link
-    ctx.add("link", link, Part(keys=("exchanges", "tx_seen")))
+    ctx.add("link", link, Part(keys=("exchanges", "tx_seen", "frames")))
     ctx.add("driver", link.driver, Part(keys=(
         "stats", "last_status", "last_heartbeat", "_seq", "_job", "_t_alive", "_t_any_heartbeat", "_ping_seq",
         "_ping_reply", "_drained", "tx_count"), shallow=("frames",)))

@@ -49,8 +49,6 @@ import math
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
 from planner import rules
 from planner.base import excluded_tasks
 from planner.domain import Assignment, CellState
@@ -141,7 +139,7 @@ class Master:
                 return PAUSED
             if self.keep_round_snapshot:
                 self.round_snapshot = self.snapshot()  # what a what-if of this round's decision forks from
-            self.human.sync(t, self.robot.tcp())  # the FMU reaches t with its old inputs before a decision
+            self.human.sync(t)  # the FMU reaches t with its old inputs before a decision
             self._round(t)
         k = 0 if self.cfg.lockstep else self._quiet_steps(n, self._max_steps)
         if k:
@@ -174,90 +172,60 @@ class Master:
         change is not on record yet."""
         h = self.h
         t1 = _clock(n + 1, h)
-        hout = self.human.out
-        hand = self.human.hand
-        tcp = self.robot.tcp()
-        v_r = self.robot.tcp_speed()
-        hand_sep = float(math.dist(hand, tuple(tcp)))
-        status = self._safety(t1, self._measure(), hand_sep)
+        hand_sep = float(math.dist(self._hand(), tuple(self.robot.sample())))
+        status = self._safety(t1)
         if k > 1 and status.stopped:
             self.safety.count_stopped(k - 1)
-        self.metrics.step_many(k, status, hand_sep, self.safety.sr_now, self.state.idle())
-        self.liveness.after_skip(t1, hand, tcp)
-        count, frames = self.link.exchange_between(n, n + k, h, self.recording.on)
-        self.metrics.can_frames += count
-        self.recording.after_skip(n, k, h, hout, tcp, v_r, status, frames)
+        self.metrics.step_many(k, status, hand_sep, self._monitored_range(), self.state.idle())
+        self.liveness.after_skip(t1)
+        self.metrics.can_frames += self.link.skip(n, n + k, h, self.recording.on)
+        self.recording.after_skip(n, k, h)
         self._skips += 1
 
     # -- one macro step -----------------------------------------------------------------
     def _step(self, n: int) -> None:
+        """One macro step: each component's own step, in the order of the module docstring; what one needs of
+        another it reads along its wires, what the master books (metrics) it reads through the diagram."""
         h = self.h
         s = self.state
         self._executed += 1
         t1 = _clock(n + 1, h)
-        robot = self.robot
         # 2. human, seeing the tool where it is at t (one step old at t + h).
-        before = self.human.hand
-        hout = self.human.step(n, robot.tcp())
-        hand = self.human.hand
+        before = self._hand()
+        self.human.step(n)
+        hand = self._hand()
         moved = math.dist(hand, before)
-        self.cell.set_hand(np.asarray(hand), self.safety_range())  # the hand's safety-range sphere
+        self.robot.show_hand()  # the hand's marker and its safety-range sphere
         # 3.-4. robot substeps with last step's override, then the CAN exchange at t + h.
-        robot_outcome = robot.advance(n, self.safety.override, s.active["robot"] is not None)
-        if self.link.due(t1):
-            count, frames = self.link.exchange(t1, self.recording.on)
-            self.metrics.can_frames += count
-        else:
-            frames = []
-        tcp = robot.tcp()
-        v_r = robot.tcp_speed()
+        self.robot.advance(n, s.active["robot"] is not None)
+        self.metrics.can_frames += self.link.step(t1, self.recording.on)
         # 5. safety: the whole body against the whole robot (and the hand's point, for its safety range)
-        hand_sep = float(math.dist(hand, tuple(tcp)))
-        status = self._safety(t1, self._measure(), hand_sep)
+        hand_sep = float(math.dist(hand, tuple(self.robot.sample())))
+        status = self._safety(t1)
         # Interpenetration counts while the robot's point at the pair moves faster than the monitor's standstill
         # tolerance: a robot stopped for the body that still creeps to rest is the operator walking into it.
-        moving = self.safety.separation.v_r > self.safety.monitor.config.stop_speed_tol
-        self.metrics.step(status, hand_sep, self.safety.sr_now, s.idle(), moved, moving)
+        self.metrics.step(status, hand_sep, self._monitored_range(), s.idle(), moved, self.safety.robot_moving())
         self.liveness.clear_the_way(_clock(self.metrics.steps, h))
-        # 6. outcomes
-        if hout.tasks_done > s.tasks_done_seen:
-            s.tasks_done_seen = hout.tasks_done
-            # Drop the command so the next task is a rising edge even at the same target.
-            self.human.release()
-            self.ledger.end_task("human", t1, "done", {})
-            # The operator picks the stand-by point the moment the work ends (FMU standby_*); it is
-            # what the predictor forecast (000 Sec. III), even if the next order cuts the drift short.
-            if s.pending_standby is not None:
-                self.ledger.standby_reached(t1, hout)
-        if robot_outcome is not None:
-            outcome, detail = robot_outcome
-            self.ledger.end_task("robot", t1, outcome, detail)
+        # 6. outcomes: the FMU's task count and the robot's outcome end tasks (twin.core.components.ledger)
+        self.ledger.after_step(t1)
         # 7. record
-        self.recording.after_step(n, h, hout, tcp, v_r, status, frames)
+        self.recording.after_step(n, h)
         # 8. liveness (twin.core.components.liveness)
-        self.liveness.after_step(t1, hand, tcp, status.separation, status)
+        self.liveness.after_step(t1)
         s.task_event = False
 
-    def safety_range(self) -> float:
-        """The human's safety range in force now: 001 Eq. 1 as the rule book states it (SR2 while the
-        human works on or heads to a rusted screw), with the ranges a supervisor may have changed."""
-        return self.safety.safety_range(self.state.task_of("human"))
-
-    def _measure(self):
-        """The body and the arm as they are now, measured (twin.core.cell.proximity, via the safety component)."""
-        h = self.human
-        return self.safety.measure(self.cell, h.body, h.hand, h.body_version, self.state.active["robot"] is not None)
-
-    def _safety(self, t1: float, sep, hand_sep: float):
+    def _safety(self, t1: float):
+        """The monitor's check of the body and the arm as they are now (twin.core.cell.proximity, via the safety
+        component): its stops go onto the event stream, its violations into the ledger, naming the pair."""
         s = self.state
-        status = self.safety.check(sep, s.task_of("human"), s.active["robot"] is not None)
+        status = self.safety.check(self.safety.measure())
         if status.stop_started or status.stop_ended:
             self._emit(t1, ev.ProtectiveStop(status.stopped, status.separation, status.stop_distance,
                                              status.human_part, status.robot_link))
         for kind, detail in status.violations:
             robot_task = s.active["robot"].task.id if s.active["robot"] is not None else None
             self.ledger.violation(Violation(kind, t1, robot_task, "robot", detail), status.separation,
-                            pair=(status.human_part, status.robot_link))
+                                  pair=(status.human_part, status.robot_link))
         return status
 
     # -- rounds ------------------------------------------------------------------------
@@ -268,12 +236,14 @@ class Master:
     def _round(self, t: float) -> None:
         s = self.state
         s.round += 1
-        state = self.cell_state(t)
+        # The round's decision, on the ledger's view of the cell, evaluated along the wire round.decision ->
+        # ledger.decision; the supervisor's gate stands between the two.
+        r = self._decide(t, s.round, self.forced.pop(s.round, None))
+        state = r.state
         free = state.free_workers()
         self._emit(t, ev.RoundStarted(s.round, list(state.remaining), sorted(s.done), free,
                                       list(state.workers["human"].position), list(state.workers["robot"].position),
                                       [f.task for f in s.failures]))
-        r = self.rounds.decide(state, s.round, self.forced.pop(s.round, None))
         for v in r.violations:
             self.ledger.violation(v)
         s.last_refused = r.refused

@@ -126,14 +126,11 @@ class Twin(Master, RunLogs):
         self._cpu0: float | None = None
         self.cpu_s = 0.0
         self.state = RunState.start(self.product, config.failure_cap)
-        self.ledger = self.LEDGER(self.state, self.metrics, self.product, self.rounds, self.human, self.robot,
-                                  self.link, self.rng, self._emit)
-        self.robot.safety = self.safety
-        self.liveness = Liveness(self.state, self.human, self.robot, self.safety, timeout_s=config.watchdog_s,
+        self.ledger = self.LEDGER(self.state, self.metrics, self.product, self.rng, self._emit)
+        self.liveness = Liveness(self.product, self.robot.cell.proximity.radii, timeout_s=config.watchdog_s,
                                  planner_id=config.planner, h=self.h, emit=self._emit,
                                  facing=scenario.operator.facing)
-        self.recording = RecordingComponent(None, config, self.human, self.robot, self.safety, self.state,
-                                            extra_sinks=self._extra_sinks)
+        self.recording = RecordingComponent(None, config, extra_sinks=self._extra_sinks)
         try:
             self.diagram = self._wire()
         except BaseException:
@@ -146,6 +143,12 @@ class Twin(Master, RunLogs):
             self.keep_round_snapshot = True  # its rounds fork the run from the snapshot before them
         # Asked in this order for the first step each needs; the cheapest answers first.
         self._stepped = [self.diagram.systems[k] for k in ("screwdriver", "human", "robot", "liveness")]
+        # What the master reads through the diagram: the round's decision (the wire round.decision ->
+        # ledger.decision, the supervisor's gate between) and what it books in the metrics.
+        d = self.diagram
+        self._decide = d.input("ledger.decision")
+        self._hand = d.output("human.hand")
+        self._monitored_range = d.output("safety.monitored_range")
 
     # -- what callers reach into a run for (the live supervisor, tests) ------------------------------
     cell = property(lambda self: self.robot.cell)
@@ -314,7 +317,8 @@ class Twin(Master, RunLogs):
         from twin.core.diagram import WiringError, build_twin_diagram
 
         systems = {"human": self.human, "robot": self.robot, "screwdriver": self.link, "safety": self.safety,
-                   "round": self.rounds, "recorder": self.recording, "liveness": self.liveness}
+                   "round": self.rounds, "ledger": self.ledger, "recorder": self.recording,
+                   "liveness": self.liveness}
         try:
             return build_twin_diagram(systems)
         except WiringError as exc:

@@ -810,7 +810,12 @@ class HumanComponent:
         self.hand = None
         self.body = None  # (12, 6): the body points and their velocities (twin.core.body.BODY_POINTS)
         self.body_version = 0  # bumped whenever the body is read anew
+        self.tasks_done = 0  # the FMU's count of finished tasks, as last read
         self.do_steps = 0  # FMU doStep calls (twin bench's work counts)
+        self.u = None  # the inputs, wired by the diagram (bind): the tool position
+
+    def bind(self, u, send) -> None:  # noqa: ARG002 - the human sends no events
+        self.u = u
 
     def start(self) -> None:
         """At the first macro step: the outputs as the FMU gives them after initialisation."""
@@ -818,6 +823,7 @@ class HumanComponent:
         self.hand = (self.out.hand_x, self.out.hand_y, self.out.hand_z)
         self.body = self.fmu.body()
         self.body_version += 1
+        self.tasks_done = self.out.tasks_done
         self.t = 0.0
         self.inputs_seen = -1
 
@@ -837,19 +843,23 @@ class HumanComponent:
         return n if until is None else first_step_reaching(until, n, self.h)
 
     # -- stepping -----------------------------------------------------------------------------
-    def sync(self, t: float, tool) -> None:
-        """Bring the FMU to ``t`` with the inputs it has (one long step over a resting hand)."""
+    def sync(self, t: float, tool=None) -> None:
+        """Bring the FMU to ``t`` with the inputs it has (one long step over a resting hand), seeing the tool
+        where its input says (``tool``: where it was read already)."""
         if self.t < t:
+            if tool is None:
+                tool = self.u.tool_position()
             self.fmu.set_inputs(robot_x=float(tool[0]), robot_y=float(tool[1]), robot_z=float(tool[2]))
             self.fmu.do_step(self.t, t - self.t)
             self.do_steps += 1
             self.t = t
 
-    def step(self, n: int, tool):
-        """The FMU over step ``n``, seeing the tool where it is at ``t_n``; a resting hand whose phase
-        does not end in this step is not stepped."""
+    def step(self, n: int):
+        """The FMU over step ``n``, seeing the tool where its input says it is at ``t_n``; a resting hand whose
+        phase does not end in this step is not stepped."""
         if not self.lockstep and self.quiet() and n < first_step_reaching(self.out.next_event_s, n, self.h):
             return self.out
+        tool = self.u.tool_position()
         t = clock(n, self.h)
         self.sync(t, tool)
         fmu = self.fmu
@@ -862,6 +872,7 @@ class HumanComponent:
         self.hand = (self.out.hand_x, self.out.hand_y, self.out.hand_z)
         self.body = fmu.body()
         self.body_version += 1
+        self.tasks_done = self.out.tasks_done
         return self.out
 
     # -- orders from the master -----------------------------------------------------------------
@@ -871,8 +882,11 @@ class HumanComponent:
         self.fmu.set_inputs(target_x=p[0], target_y=p[1], target_z=p[2], work_time=task.human_time,
                             condition=1 if task.rusted else 0, hint_x=hint[0], hint_y=hint[1], command=Command.WORK)
 
-    def step_aside(self, point) -> None:
-        """Go to ``point`` and rest there (Command.STEP_ASIDE: no work, not counted)."""
+    def step_aside(self, point, t: float | None = None) -> None:
+        """Go to ``point`` and rest there (Command.STEP_ASIDE: no work, not counted), at ``t`` (the FMU reaches
+        it with its old inputs first)."""
+        if t is not None:
+            self.sync(t)
         self.fmu.set_inputs(target_x=point[0], target_y=point[1], target_z=point[2], command=Command.STEP_ASIDE)
 
     def pose_for(self, point) -> tuple | None:

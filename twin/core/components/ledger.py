@@ -4,7 +4,9 @@ A decision's assignments are dispatched here (the operator's order with 000's st
 task with its tool action), tasks end here (done: the part leaves the fixture and the planner hears it;
 failed: back to the pool, the failure cap counting), violations are booked here (the summary, the event
 stream), the predicted stand-by is scored here, and the planner's view of the cell (``CellState``) is made
-here. The master calls it; it keeps no state but the ledger and the metrics it writes.
+here. The master calls it; it keeps no state but the ledger and the metrics it writes. What it reads of the
+others (hand, tool, the FMU's task count and stand-by, the robot's outcome, the screwdriver's tool action) and
+what it tells them (orders, tasks, removed parts, outcomes for the planner) go along the diagram's wires.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from planner.domain import TaskFailed as PlannerTaskFailed
 from planner.predictor.base import standby_hint
 from planner.rules import Violation, ViolationKind
 from twin.core import events as ev
-from twin.core.components.state import Active, RunState, TaskStatus
+from twin.core.components.state import Active, EndReason, RunState, TaskStatus
 
 # Violations counted as unsafe assignments in the summary: a task given to a worker that may never do it.
 UNSAFE_ASSIGNMENT_KINDS = frozenset({ViolationKind.HAZARDOUS_TO_HUMAN, ViolationKind.RUSTED_TO_ROBOT,
@@ -30,25 +32,49 @@ UNSAFE_ASSIGNMENT_KINDS = frozenset({ViolationKind.HAZARDOUS_TO_HUMAN, Violation
 
 
 class TaskLedger:
-    def __init__(self, state: RunState, metrics, product: Product, rounds, human, robot, link, rng,
-                 emit: Callable[[float, ev.Record], None]):
+    def __init__(self, state: RunState, metrics, product: Product, rng, emit: Callable[[float, ev.Record], None]):
         self.state, self.metrics, self.product = state, metrics, product
-        self.rounds = rounds  # the planner hears outcomes through it (whichever planner decides now)
-        self.human, self.robot, self.link = human, robot, link
         self.rng = rng  # the master's stream: screwdriver breakaway torques and removal failures draw from it
         self.emit = emit
+        self.u = self.send = None  # wired by the diagram (bind)
+
+    def bind(self, u, send) -> None:
+        self.u, self.send = u, send
+
+    # -- what the others read of it ------------------------------------------------------------
+    def human_task(self) -> Task | None:
+        return self.state.task_of("human")
+
+    def robot_busy(self) -> bool:
+        return self.state.active["robot"] is not None
+
+    # -- what the liveness ladder tells it -----------------------------------------------------
+    def progress(self) -> None:
+        """A task started or ended: the pairings a stall or a veto took out of the rounds are back."""
+        s = self.state
+        s.stall_excluded.clear()
+        s.vetoed.clear()
+        s.vetoes_since_event.clear()
+
+    def replan(self, excluded: set[tuple[str, str]]) -> None:
+        """A stall: decide again, without ``excluded`` (task, worker) pairings."""
+        self.state.stall_excluded |= excluded
+        self.state.need_round = True
+
+    def deadlock(self) -> None:
+        self.state.stop_reason = EndReason.DEADLOCK
 
     def vetoed(self, a: Assignment, t: float) -> None:
         """A vetoed task stays in the pool; the planner hears the veto as a failure of that worker."""
         self.state.failures.append(Failure(a.task, a.worker, "vetoed by the supervisor", t))
-        self.rounds.observe(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))
+        self.send.outcome(PlannerTaskFailed(a.task, a.worker, t, "vetoed by the supervisor"))
 
     def cell_state(self, t: float) -> CellState:
         """What a planner sees at ``t``: tasks, workers, failures, the pairings out of the rounds."""
         s = self.state
-        tcp = tuple(float(x) for x in self.robot.tcp())
+        tcp = tuple(float(x) for x in self.u.tcp())
         workers = {}
-        for w, pos in (("human", self.human.hand), ("robot", tcp)):
+        for w, pos in (("human", self.u.hand()), ("robot", tcp)):
             a = s.active[w]
             workers[w] = WorkerState(busy=a is not None, position=tuple(pos), task=a.task.id if a else None)
         return CellState(
@@ -81,14 +107,14 @@ class TaskLedger:
         s.task_state[task.id] = TaskStatus.ACTIVE
         self.emit(t, ev.TaskStarted(task.id, a.worker, s.round))
         if a.worker == "human":
-            self.human.order(task, self._hint(task))
+            self.send.order(task, self._hint(task))
             s.pending_standby = {"task": task.id, "round": s.round, "predicted": predicted,
                                  "predicted_direction": predicted_dir}
         else:
             from twin.core.tool_actions import PartRemoval
 
-            action = self.link.action(task, self.rng) if task.kind == "screw" else PartRemoval(task, self.rng)
-            self.robot.start(task, action)
+            action = self.u.tool(task, self.rng) if task.kind == "screw" else PartRemoval(task, self.rng)
+            self.send.task(task, action)
 
     def _hint(self, task: Task) -> tuple[float, float]:
         """000 Sec. III-A Case II: unit vector from the task toward the mean of the unfinished tasks."""
@@ -112,17 +138,17 @@ class TaskLedger:
         if outcome == "done":
             s.done.add(tid)
             s.task_state[tid] = TaskStatus.DONE
-            self.robot.cell.remove_task(tid)  # the screw or part visibly leaves the fixture
+            self.send.removed(tid)  # the screw or part visibly leaves the fixture
             if worker == "human":
                 s.last_human_task = tid
             self.emit(t, ev.TaskFinished(tid, worker, a.start_s, detail))
-            self.rounds.observe(PlannerTaskDone(tid, worker, t))
+            self.send.outcome(PlannerTaskDone(tid, worker, t))
         else:
             s.task_state[tid] = TaskStatus.FAILED
             s.failures.append(Failure(tid, worker, str(detail.get("reason", outcome)), t))
             reason = str(detail.get("reason", outcome))
             self.emit(t, ev.TaskFailedRecord(tid, worker, a.start_s, reason, detail))
-            self.rounds.observe(PlannerTaskFailed(tid, worker, t, reason))
+            self.send.outcome(PlannerTaskFailed(tid, worker, t, reason))
             pair_blocked, task_blocked = s.cap.failed(tid, worker)
             if task_blocked:
                 s.task_state[tid] = TaskStatus.BLOCKED
@@ -131,7 +157,25 @@ class TaskLedger:
             if pair_blocked:
                 who = None if task_blocked else worker
                 self.emit(t, ev.TaskBlockedRecord(tid, who, s.cap.cap, reason))
-                self.rounds.observe(PlannerTaskBlocked(tid, who, t, s.cap.cap, reason))
+                self.send.outcome(PlannerTaskBlocked(tid, who, t, s.cap.cap, reason))
+
+    def after_step(self, t1: float) -> None:
+        """The step ending at ``t1``: the FMU's count of finished tasks and the robot's outcome end tasks."""
+        s = self.state
+        u = self.u
+        if u.tasks_done() > s.tasks_done_seen:
+            s.tasks_done_seen = u.tasks_done()
+            # Drop the command so the next task is a rising edge even at the same target.
+            self.send.release()
+            self.end_task("human", t1, "done", {})
+            # The operator picks the stand-by point the moment the work ends (FMU standby_*); it is
+            # what the predictor forecast (000 Sec. III), even if the next order cuts the drift short.
+            if s.pending_standby is not None:
+                self.standby_reached(t1, u.outputs())
+        ended = u.ended()
+        if ended is not None:
+            outcome, detail = ended
+            self.end_task("robot", t1, outcome, detail)
 
     def standby_reached(self, t: float, hout) -> None:
         s = self.state

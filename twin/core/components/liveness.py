@@ -42,7 +42,6 @@ import numpy as np
 from planner import rules
 from twin.core import events as ev
 from twin.core.components.clock import first_step_reaching
-from twin.core.components.state import EndReason
 
 Vec3 = tuple[float, float, float]
 
@@ -287,11 +286,11 @@ class StallLadder:
 
 
 class Liveness:
-    def __init__(self, state, human, robot, safety, *, timeout_s: float, planner_id: str, h: float,
+    def __init__(self, product, radii, *, timeout_s: float, planner_id: str, h: float,
                  emit: Callable[[float, ev.Record], None], facing: float = 3.141592653589793):
-        self.state, self.human, self.robot, self.safety = state, human, robot, safety
         self.h = h
-        self.product = state.product
+        self.product = product
+        self.radii = radii  # the body capsules' radii (m, twin.core.body.CAPSULES order), from the anthropometry
         self.planner_id = planner_id
         self.emit = emit
         self.watchdog = ProgressWatchdog(timeout_s)
@@ -302,6 +301,10 @@ class Liveness:
         self.facing = facing  # where the operator faces (rad): step-aside points lie on that side
         self._swept: tuple | None = None
         self._checked: tuple | None = None
+        self.u = self.send = None  # wired by the diagram (bind)
+
+    def bind(self, u, send) -> None:
+        self.u, self.send = u, send
 
     def quiet_until(self) -> float | None:
         """The watchdog's deadline (the master keeps the step that sees it an ordinary one), or ``None``
@@ -316,80 +319,67 @@ class Liveness:
         until = self.quiet_until()
         return n if until is None else first_step_reaching(until, n, self.h) - 1
 
-    def after_step(self, t1: float, hand, tool, sep: float, status) -> None:
-        s = self.state
-        if self.watchdog.step(t1, hand, tuple(float(x) for x in tool), s.task_event):
-            self.on_stall(t1, sep, status)
-        elif s.task_event:
+    def after_step(self, t1: float) -> None:
+        u = self.u
+        event = u.tasks().task_event
+        if self.watchdog.step(t1, u.hand(), tuple(float(x) for x in u.tcp_sample()), event):
+            status = u.status()
+            self.on_stall(t1, status.separation, status)
+        elif event:
             self.ladder.clear()
-            s.stall_excluded.clear()
-            s.vetoed.clear()
-            s.vetoes_since_event.clear()
+            self.send.progress()
 
-    def after_skip(self, t1: float, hand, tool) -> None:
+    def after_skip(self, t1: float) -> None:
         """Nothing moves in a skipped stretch: the watchdog sees its first step (it may re-anchor there,
         as in lock-step); its deadline lies beyond the last (``quiet_until``)."""
-        self.watchdog.step(t1, hand, tuple(float(x) for x in tool), False)
+        self.watchdog.step(t1, self.u.hand(), tuple(float(x) for x in self.u.tcp_sample()), False)
 
     # -- step aside ---------------------------------------------------------------------------
     # Horizontal radius of the robot's base column (m): the shoulder's bounding capsule turning about the base
     # axis; no body point is sent inside it.
     BASE_COLUMN = 0.25
 
-    def clearances(self) -> tuple[float, float]:
-        """How far the body (surface to surface) and the hand's point must stay from the robot's swept path for
-        it to pass without a stop: the protective distance at the floor speed and twice the tool's speed cap,
-        and the larger safety range plus the uncertainty, each with the monitor's resume margin and half its
-        slow band."""
-        c = self.safety.monitor.config
-        cell = self.product.cell
-        margins = c.resume_margin + c.slow_band / 2
-        body = self.safety.monitor.protective_distance(0.0, 2.0 * cell.ee_speed) + margins
-        hand = max(self.safety.sr_cell.sr2 + c.uncertainty, body) + margins
-        return body, hand
-
     def swept_path(self, task_id: str, fresh: bool = False) -> SweptPath:
         """The robot's capsules along what is left of its way to the task and back (cached per task)."""
         if fresh or self._swept is None or self._swept[0] != task_id:
             from twin.core.cell.proximity import robot_capsules
 
-            robot = self.robot
-            qs = robot.executor.remaining_path(robot.cell.joint_positions())
-            a, b, r = robot.kin.capsules(qs)
+            a, b, r = self.u.path_left()
             self._swept = (task_id, SweptPath.from_samples(a, b, r, [c.link for c in robot_capsules()]))
         return self._swept[1]
 
     def aside_target(self, attempt: int | None = None):
         """``(aside, k, clear, tool)`` for a step-aside the operator should make now, else None (no side effect)."""
-        s = self.state
+        u = self.u
+        s = u.tasks()
         a = s.active["robot"]
         if a is None or s.active["human"] is not None:
             return None
         if attempt is None and self.aside_for is not None and self.aside_for[0] == a.task.id:
             return None
-        human = self.human
-        clear, clear_hand = self.clearances()
-        radii = self.robot.cell.proximity.radii
+        clear, clear_hand = u.clearances()
+        radii = self.radii
+        body, hand_point = u.body(), u.hand()
         if attempt is None:
-            key = (a.task.id, human.body_version)
+            key = (a.task.id, u.body_version())
             if key == self._checked:
                 return None  # the body has not moved since it was found clear of this task's path
             self._checked = key
             path = self.swept_path(a.task.id)
-            hand = np.asarray(human.hand, dtype=float)[None, :]
+            hand = np.asarray(hand_point, dtype=float)[None, :]
             near_hand = float((segment_distances(hand, hand, path.a, path.b) - path.r).min())
-            if path.clearance(human.body, radii)[0] >= clear and near_hand >= clear_hand:
+            if path.clearance(body, radii)[0] >= clear and near_hand >= clear_hand:
                 return None
         path = self.swept_path(a.task.id, fresh=attempt is not None)
         k = self.aside_attempt if attempt is None else attempt
         cell = self.product.cell
-        pelvis = human.body[0]
-        found = body_aside_point(human.hand, (float(pelvis[0]), float(pelvis[1])), self.facing, path, clear * 1.05,
-                                    k, human.pose_for, radii, base=cell.robot_base, base_column=self.BASE_COLUMN,
+        pelvis = body[0]
+        found = body_aside_point(hand_point, (float(pelvis[0]), float(pelvis[1])), self.facing, path, clear * 1.05,
+                                    k, u.pose_probe(), radii, base=cell.robot_base, base_column=self.BASE_COLUMN,
                                     table_top=cell.table_center[2], clear_hand=clear_hand * 1.05)
         if found is None:
             return None
-        tool = tuple(float(x) for x in self.robot.tcp())
+        tool = tuple(float(x) for x in u.tcp())
         return found[0], k, clear, tool
 
     def clear_the_way(self, t: float, *, attempt: int | None = None) -> bool:
@@ -407,9 +397,8 @@ class Liveness:
         if target is None:
             return False
         aside, k, clear, tool = target
-        a = self.state.active["robot"]
-        self.human.sync(t, self.robot.tcp())  # the FMU reaches t with its old inputs first
-        self.human.step_aside(aside)
+        a = self.u.tasks().active["robot"]
+        self.send.aside(aside, t)  # the FMU reaches t with its old inputs first
         self.aside_for = (a.task.id, k)
         self.emit(t, ev.Message(
             f"operator steps aside to ({aside[0]:.3f}, {aside[1]:.3f}) to clear task {a.task.id} for the robot "
@@ -419,12 +408,12 @@ class Liveness:
     # -- stalls -------------------------------------------------------------------------------
     def on_stall(self, t: float, sep: float, status) -> None:
         """The watchdog saw no progress: step aside, then re-plan without the stalled pairing, then end."""
-        s = self.state
+        s = self.u.tasks()
         robot, human = s.active["robot"], s.active["human"]
         can_aside = robot is not None and human is None
         can_replan = bool(s.free_workers()) and bool(s.remaining)
         action = self.ladder.next_action(can_aside, can_replan)
-        self.watchdog.reset(t, self.human.hand, tuple(float(x) for x in self.robot.tcp()))
+        self.watchdog.reset(t, self.u.hand(), tuple(float(x) for x in self.u.tcp()))
         if action == "aside":
             self.aside_attempt += 1
             if self.clear_the_way(t, attempt=self.aside_attempt):
@@ -432,8 +421,7 @@ class Liveness:
             action = self.ladder.next_action(False, can_replan)
         if action == "replan":
             excluded = {(v.task, v.worker) for v in s.last_refused if v.task and v.worker}
-            s.stall_excluded |= excluded
-            s.need_round = True
+            self.send.replan(excluded)
             without = " without " + ", ".join(f"{a}->{b}" for a, b in sorted(excluded)) if excluded else ""
             self.emit(t, ev.Message(f"no progress for {self.watchdog.timeout_s:.0f} s: re-plan{without}"))
             return
@@ -444,10 +432,10 @@ class Liveness:
         self.deadlock = {"blocker": blocker, "blocked": blocked, "reason": why}
         if parts[0] is not None:
             self.deadlock.update(human_part=parts[0], robot_link=parts[1])
-        s.stop_reason = EndReason.DEADLOCK
+        self.send.deadlock()
 
     def who_blocks(self, sep: float, status) -> tuple[str, str, str]:
-        s = self.state
+        s = self.u.tasks()
         robot, human = s.active["robot"], s.active["human"]
         if robot is not None and status.stopped:
             who = "human" if human is None else f"human (on {human.task.id})"

@@ -16,15 +16,18 @@ from twin.core.components.clock import clock
 
 
 class RecordingComponent:
-    def __init__(self, recorder, cfg, human, robot, safety, state, extra_sinks=()):
+    def __init__(self, recorder, cfg, extra_sinks=()):
         self.recorder = recorder
         self.extra_sinks = list(extra_sinks)  # injected sinks, checked by the diagram before the logs open
         self.frame_every = cfg.frame_every
         self.human_every = cfg.human_every
         self.lockstep = cfg.lockstep
-        self.human, self.robot, self.safety, self.state = human, robot, safety, state
         self.dirty = True  # something the frames show changed since the last frame
         self.human_logged = None  # the FMU outputs last written to /human
+        self.u = None  # what it records, wired by the diagram (bind)
+
+    def bind(self, u, send) -> None:  # noqa: ARG002 - the recorder sends nothing on
+        self.u = u
 
     @property
     def sinks(self) -> list:
@@ -38,54 +41,59 @@ class RecordingComponent:
         if self.recorder is not None:
             self.recorder.event(t, record)
 
-    def after_step(self, n: int, h: float, hout, tcp, v_r: float, status, frames: list[ev.CanFrame]) -> None:
+    def after_step(self, n: int, h: float) -> None:
         """Macro step ``n`` ran: its CAN frames, and a frame and /human sample on their ticks."""
         self.dirty = True
         rec = self.recorder
         if rec is None:
             return
-        for f in frames:
+        u = self.u
+        for f in u.frames():
             rec.can(f)
         t1 = clock(n + 1, h)
+        hout = u.outputs()
         if (n + 1) % self.frame_every == 0:
-            self._frame(t1, hout, tcp, v_r, status)
+            self._frame(t1, hout)
             self.dirty = False
         if (n + 1) % self.human_every == 0 and (self.lockstep or hout != self.human_logged):
-            rec.human(t1, self.human.outputs_dict(hout))
+            rec.human(t1, u.record(hout))
             self.human_logged = hout
 
-    def after_skip(self, n: int, k: int, h: float, hout, tcp, v_r: float, status,
-                   frames: list[ev.CanFrame]) -> None:
+    def after_skip(self, n: int, k: int, h: float) -> None:
         """Steps ``n .. n + k - 1`` skipped: the frames due meanwhile, and one frame (and /human sample)
         on the first tick in the stretch if the last change is not on record yet."""
         rec = self.recorder
         if rec is None:
             return
-        for f in frames:
+        u = self.u
+        for f in u.frames():
             rec.can(f)
+        hout = u.outputs()
         fe = self.frame_every
         first = ((n + 1 + fe - 1) // fe) * fe  # first frame step in (n, n + k]
         if self.dirty and first <= n + k:
-            self._frame(clock(first, h), hout, tcp, v_r, status)
+            self._frame(clock(first, h), hout)
             self.dirty = False
         he = self.human_every
         first = ((n + 1 + he - 1) // he) * he
         if first <= n + k and hout != self.human_logged:
-            rec.human(clock(first, h), self.human.outputs_dict(hout))
+            rec.human(clock(first, h), u.record(hout))
             self.human_logged = hout
 
-    def _frame(self, t: float, hout, tcp, v_r: float, status) -> None:
-        cell = self.robot.cell
-        sr = self.safety.sr_now
-        cl = self.safety.closest
-        hand = self.human.hand
+    def _frame(self, t: float, hout) -> None:
+        u = self.u
+        status = u.status()
+        tcp, v_r = u.tcp(), u.tcp_speed()
+        sr = u.safety_range()
+        cl = u.closest_pair()
+        hand = u.hand()
         hand_sep = math.dist(hand, tcp)
         # Arrays go straight through: the sinks read them element-wise (np.float64 is a float).
         self.recorder.frame(ev.Frame(
-            t=t, q=cell.joint_positions(), link_poses=cell.link_poses(), tcp=tcp, tcp_speed=v_r,
+            t=t, q=u.joints(), link_poses=u.link_poses(), tcp=tcp, tcp_speed=v_r,
             hand=hand, hand_speed=hout.hand_speed_now, safety_range=sr, separation=status.separation,
             protective_distance=status.stop_distance, speed_override=status.override, human_state=hout.state,
-            robot_phase=self.robot.phase, task_states=self.state.task_state, body=self.human.body,
+            robot_phase=u.phase(), task_states=u.tasks().task_state, body=u.body(),
             closest=None if cl is None else (cl.p_human, cl.p_robot, cl.human_part, cl.robot_link),
             hand_separation=hand_sep,
         ))
@@ -93,7 +101,7 @@ class RecordingComponent:
 
     def kpi(self, hout, v_r: float, status, hand_sep: float) -> dict[str, Any]:
         """The /kpi sample: the whole-body separation and its pair, the hand-only figures beside them."""
-        sep = self.safety.separation
+        sep = self.u.separation()
         return {"separation_m": status.separation, "closest_human_part": status.human_part,
                 "closest_robot_link": status.robot_link,
                 "closest_approach_speed": None if sep is None else round(sep.v_h, 6),
@@ -101,7 +109,7 @@ class RecordingComponent:
                 "hand_separation_m": hand_sep, "hand_to_robot_m": status.hand_separation,
                 "hand_stop_distance_m": status.hand_stop_distance,
                 "protective_distance_m": status.protective_distance,
-                "stop_distance_m": status.stop_distance, "safety_range_m": self.safety.sr_now,
+                "stop_distance_m": status.stop_distance, "safety_range_m": self.u.safety_range(),
                 "speed_override": status.override, "tcp_speed": v_r, "hand_speed": hout.hand_speed_now,
                 "stopped": status.stopped,
                 "contact": None if status.contact is None else status.contact._asdict()}

@@ -18,7 +18,7 @@ from twin.core.components.clock import clock, first_step_reaching
 
 
 class RobotComponent:
-    def __init__(self, cell, kin, *, seed: int, h: float, lockstep: bool, safety=None):
+    def __init__(self, cell, kin, *, seed: int, h: float, lockstep: bool):
         from twin.core.cell.task_executor import RobotTaskExecutor
 
         self.cell = cell
@@ -28,9 +28,17 @@ class RobotComponent:
         self.executor = RobotTaskExecutor(cell, kin, seed=seed)
         self.motion = self.executor.motion
         self.result = None  # an outcome known at start (unreachable): reported at the next step
-        self.safety = safety  # feeds speed_override (the wire safety.speed_override -> robot.speed_override)
+        self.ended: tuple[str, dict[str, Any]] | None = None  # (outcome, detail) of a task that ended in the last step
+        # The tool position sampled where the master books a step (after the physics, or at a skipped stretch's
+        # start), held through the step's bookkeeping: a part removed meanwhile re-runs the scene's kinematics
+        # (Cell.remove_task), which must not move the tool the step's records and watchdog see.
+        self.tcp_sample: np.ndarray | None = None
         self.dt = cell.timestep
         self.substeps = int(round(h / self.dt))
+        self.u = None  # the inputs, wired by the diagram (bind): the speed override, the hand and its range
+
+    def bind(self, u, send) -> None:  # noqa: ARG002 - the robot sends no events
+        self.u = u
 
     @property
     def phase(self) -> str:
@@ -49,21 +57,38 @@ class RobotComponent:
         step). ``override`` defaults to the one on the wire from the safety monitor."""
         if self.result is not None:
             return None
-        return self.executor.quiescent_until(self.safety.override if override is None else override)
+        return self.executor.quiescent_until(self.u.speed_override() if override is None else override)
 
     def next_step(self, n: int) -> int:
         until = self.quiet_until()
         return n if until is None else first_step_reaching(until, n, self.h)
+
+    def sample(self) -> np.ndarray:
+        """Sample the tool position (``tcp_sample``) and return it."""
+        self.tcp_sample = self.cell.tcp_position()
+        return self.tcp_sample
+
+    def show_hand(self) -> None:
+        """The hand marker and its safety-range sphere in the scene, where the inputs say."""
+        self.cell.set_hand(np.asarray(self.u.hand()), self.u.safety_range())
+
+    def path_left(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arm's capsules (ends ``a``, ``b``, radii) along what is left of its way to the task and back."""
+        return self.kin.capsules(self.executor.remaining_path(self.cell.joint_positions()))
 
     def start(self, task: Task, action: Any) -> None:
         status = self.executor.start(task, action)
         if not status.busy:  # unreachable: reported at once, nothing moved
             self.result = status.outcome
 
-    def advance(self, n: int, override: float, active: bool) -> tuple[str, dict[str, Any]] | None:
-        """The MuJoCo substeps of macro step ``n``; (outcome, detail) when the robot task ended in it.
+    def advance(self, n: int, active: bool) -> None:
+        """The MuJoCo substeps of macro step ``n`` under the speed override on the wire; ``ended`` is (outcome,
+        detail) when the robot task (``active``: the ledger has one) ended in it.
 
         Lock-step runs the physics every step; otherwise a quiescent arm is not stepped."""
+        self.ended = self._advance(n, self.u.speed_override(), active)
+
+    def _advance(self, n: int, override: float, active: bool) -> tuple[str, dict[str, Any]] | None:
         result = self.result
         self.result = None
         cell, ex = self.cell, self.executor

@@ -20,6 +20,7 @@ from twin.core import events as ev
 
 @dataclass
 class RoundResult:
+    state: CellState  # what the planner saw
     assignments: list[Assignment]
     refused: list[Violation]
     violations: list[Violation]  # refused plus separation-at-start problems, in that order
@@ -36,10 +37,16 @@ class PlannerRound:
         self.product = product
         self.planner_id = planner_id
         self.predictor_id = predictor_id
+        self.u = None  # the inputs, wired by the diagram (bind): the ledger's view of the cell
 
-    def decide(self, state: CellState, round_no: int, forced=None) -> RoundResult:
-        """The planner's decision for this round, through the rule book's admission. ``forced``
-        (``twin.core.orchestrator.Forced``, a what-if's) replaces it, or with ``merge`` only the workers it names."""
+    def bind(self, u, send) -> None:  # noqa: ARG002 - the round's decision is read, not sent
+        self.u = u
+
+    def decide(self, t: float, round_no: int, forced=None) -> RoundResult:
+        """The planner's decision for the round at ``t``, on the cell as its input gives it, through the rule
+        book's admission. ``forced`` (``twin.core.master.Forced``, a what-if's) replaces it, or with ``merge``
+        only the workers it names."""
+        state = self.u.cell_state(t)
         wall = time.perf_counter()
         if forced is not None and not forced.merge:
             decision = Decision(tuple(forced.assignments), note="forced by a what-if")
@@ -74,7 +81,7 @@ class PlannerRound:
             predicted_direction=predicted_dir, scores={k: float(v) for k, v in dict(decision.scores).items()},
             note=decision.note,
         )
-        return RoundResult(assignments, refused, violations, predicted, predicted_dir, record, latency_ms)
+        return RoundResult(state, assignments, refused, violations, predicted, predicted_dir, record, latency_ms)
 
     def observe(self, event) -> None:
         self.planner.observe(event)

@@ -65,8 +65,6 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-
 from planner import contact as pfl
 from planner import rules
 from planner.domain import Task
@@ -225,18 +223,45 @@ class SafetyComponent:
         self.separation: Separation | None = None  # the last measurement
         self.closest = None  # the last closest pair (twin.core.cell.proximity.Closest), for the recorder
         self._measured_at: tuple | None = None
+        self.u = None  # the inputs, wired by the diagram (bind): the body, the hand, the arm, the ledger's tasks
+
+    def bind(self, u, send) -> None:  # noqa: ARG002 - the monitor sends no events
+        self.u = u
 
     def safety_range(self, human_task: Task | None) -> float:
-        """The human's safety range in force (001 Eq. 1, as the rule book states it)."""
+        """The human's safety range for ``human_task`` (001 Eq. 1, as the rule book states it)."""
         return rules.safety_range(self.sr_cell, human_task)
 
-    def measure(self, cell, body: np.ndarray, hand, body_version: int, robot_busy: bool) -> Separation:
-        """The whole body against the whole robot now (the last measurement when neither moved since)."""
-        key = (body_version, cell.steps, robot_busy)
+    def range_in_force(self) -> float:
+        """The human's safety range in force now, for the task the ledger says the human has (with the ranges
+        a supervisor may have changed)."""
+        return rules.safety_range(self.sr_cell, self.u.human_task())
+
+    def clearances(self) -> tuple[float, float]:
+        """How far the body (surface to surface) and the hand's point must stay from the robot's swept path for
+        it to pass without a stop: the protective distance at the floor speed and twice the tool's speed cap,
+        and the larger safety range plus the uncertainty, each with the monitor's resume margin and half its
+        slow band."""
+        c = self.monitor.config
+        margins = c.resume_margin + c.slow_band / 2
+        body = self.monitor.protective_distance(0.0, 2.0 * self.sr_cell.ee_speed) + margins
+        hand = max(self.sr_cell.sr2 + c.uncertainty, body) + margins
+        return body, hand
+
+    def robot_moving(self) -> bool:
+        """Whether the robot's point at the closest pair moves faster than the monitor's standstill tolerance."""
+        return self.separation.v_r > self.monitor.config.stop_speed_tol
+
+    def measure(self) -> Separation:
+        """The whole body against the whole robot now, as the inputs give them (the last measurement when neither
+        moved since)."""
+        u = self.u
+        cell, body, robot_busy = u.arm(), u.body(), u.robot_busy()
+        key = (u.body_version(), cell.steps, robot_busy)
         if key == self._measured_at and self.separation is not None:
             return self.separation
         prox = cell.proximity
-        prox.set_body(body, hand)
+        prox.set_body(body, u.hand())
         cl, hc = prox.measure(cell.joint_positions(), cell.joint_lag())
         # The human point's velocity: a rigid segment's point at a fixed fraction moves with the blend of its ends'.
         i = bodymod.CAPSULE_INDEX[cl.human_part]
@@ -274,9 +299,10 @@ class SafetyComponent:
         self.separation, self.closest, self._measured_at = sep, cl, key
         return sep
 
-    def check(self, sep: Separation, human_task: Task | None, robot_active: bool) -> SafetyStatus:
-        self.sr_now = sr = self.safety_range(human_task)
-        status = self.monitor.check(sep, sr, robot_active=robot_active)
+    def check(self, sep: Separation) -> SafetyStatus:
+        """The monitor on ``sep`` with the safety range in force (ISO/TS 15066 5.5.4; 001 Eq. 1)."""
+        self.sr_now = sr = self.range_in_force()
+        status = self.monitor.check(sep, sr, robot_active=self.u.robot_busy())
         self.override = status.override
         self.status = status
         self.last_stop_distance = status.stop_distance

@@ -29,6 +29,7 @@ class ScrewdriverLink:
         self.cfg = cfg
         self.lockstep = cfg.lockstep
         self.exchanges = 0  # driver/device exchanges (twin bench's work counts)
+        self.frames: list[ev.CanFrame] = []  # the frames of the last step's exchanges, as log records
         channel = cfg.channel()
         self.bus = open_bus(cfg.bus, channel)
         self.emulator = None
@@ -81,6 +82,20 @@ class ScrewdriverLink:
         if self.lockstep or self.emulator is None:
             return True
         return self.driver.exchange_due(self.tx_seen) or self.emulator.next_due_tick() <= int(t / self.tick_s + 1e-6)
+
+    def step(self, t: float, decode: bool) -> int:
+        """The step ending at ``t``: the exchange when one is due (``frames``: its frames, decoded for the log
+        when ``decode``); the number of frames exchanged."""
+        if not self.due(t):
+            self.frames = []
+            return 0
+        count, self.frames = self.exchange(t, decode)
+        return count
+
+    def skip(self, n: int, n_end: int, h: float, decode: bool) -> int:
+        """Steps ``n .. n_end - 1`` skipped: the exchanges due meanwhile (:meth:`exchange_between`)."""
+        count, self.frames = self.exchange_between(n, n_end, h, decode)
+        return count
 
     def exchange(self, t: float, decode: bool) -> tuple[int, list[ev.CanFrame]]:
         """Device and driver at ``t``: (frames exchanged, the frames as log records when ``decode``)."""
