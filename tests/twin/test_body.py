@@ -156,10 +156,11 @@ def test_the_stop_names_the_pair_and_the_hand_to_tool_figure_would_not_have_stop
     seen = []
     original = twin._safety
 
-    def spy(t1, sep, hand_sep):
-        status = original(t1, sep, hand_sep)
+    def spy(t1):
+        status = original(t1)
         if status.stop_started:
-            seen.append((status, hand_sep, sep))
+            hand_sep = math.dist(twin.human.hand, tuple(twin.robot.tcp_sample))
+            seen.append((status, hand_sep, twin.safety.separation))
         return status
 
     twin._safety = spy
@@ -200,8 +201,8 @@ def test_step_aside_points_keep_the_whole_body_clear(tmp_path) -> None:
         def spy(attempt=None, *, lv=twin.liveness, orig=original, out=asides):
             target = orig(attempt)
             if target is not None:
-                a = lv.state.active["robot"]
-                out.append((target, lv.swept_path(a.task.id, fresh=attempt is not None), lv.clearances()))
+                a = lv.u.tasks().active["robot"]
+                out.append((target, lv.swept_path(a.task.id, fresh=attempt is not None), lv.u.clearances()))
             return target
 
         twin.liveness.aside_target = spy

@@ -1,10 +1,12 @@
 """The run's state in one place: what a snapshot of a twin holds, and how it goes back.
 
-A :class:`Context` names every stateful part of a run -- the master's clock and ledger, MuJoCo's data, the
+A :class:`Context` holds every stateful part of a run -- the master's clock and ledger, MuJoCo's data, the
 FMU, the CAN link, the safety monitor, the watchdog, the recorder's position, the planner and every random
-stream -- and, per part, the attributes that are run state (:data:`PARTS`). Everything else a part holds
-(models, buses, compiled tables, views into MuJoCo's memory) is structure: built once, shared by a snapshot,
-never copied.
+stream -- and, per part, the attributes that are run state. The components of the diagram keep no run state
+of their own: each declares its run state (:func:`run_state`), which lives in one record per component
+(:class:`RunRecord`) that the Context holds by the component's name; the component's state attributes are
+views onto that record. Everything else a component holds (models, buses, compiled tables, views into
+MuJoCo's memory, its wires) is structure: built once, shared by a snapshot, never copied.
 
 ``snapshot()`` copies the state of all parts in one pass, so objects that two parts share (a job handle the
 driver and the tool action both hold, the master's generator that a removal model draws from) stay shared
@@ -24,6 +26,7 @@ import copy
 import weakref
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -31,6 +34,42 @@ import numpy as np
 from twin.errors import UserError
 
 _DEEP = "__deep_hook__"
+
+
+class RunRecord:
+    """A component's run state, held by the run's Context (``Context.records``); its fields are the names the
+    component declared with :func:`run_state`."""
+
+    def __repr__(self) -> str:
+        return f"RunRecord({', '.join(vars(self))})"
+
+
+def run_state(*names: str):
+    """Class decorator: the instance attributes ``names`` are the component's run state. They live in one
+    :class:`RunRecord` per instance (``_run``, handed to the run's Context), and the attributes are views onto
+    it: the component reads and writes them as before, and a snapshot copies the record whole."""
+
+    def setter(name: str):
+        def set_(self, value) -> None:
+            run = self.__dict__.get("_run")
+            if run is None:
+                run = self.__dict__["_run"] = RunRecord()
+            setattr(run, name, value)
+        return set_
+
+    def deco(cls):
+        for name in names:
+            # The getter is C (attrgetter): reading run state costs about what a plain attribute does.
+            setattr(cls, name, property(attrgetter(f"_run.{name}"), setter(name),
+                                        doc="run state: held by the run's Context (twin.core.context.run_state)"))
+        cls.RUN_STATE = tuple(getattr(cls, "RUN_STATE", ())) + tuple(names)
+        return cls
+    return deco
+
+
+def record_of(component: Any) -> RunRecord:
+    """The run-state record of a component declared with :func:`run_state`."""
+    return component.__dict__["_run"]
 
 
 class ForkError(UserError):
@@ -73,6 +112,18 @@ class Context:
     def __init__(self) -> None:
         self.parts: dict[str, tuple[Any, Part]] = {}
         self.shared: list[Any] = []
+        self.records: dict[str, RunRecord] = {}  # the components' run state, by component name
+
+    def hold(self, name: str, component: Any) -> None:
+        """Hold the run state of ``component`` (declared with :func:`run_state`) as part ``name``: the whole
+        record is state, the component itself is structure."""
+        record = record_of(component)
+        missing = [k for k in component.RUN_STATE if not hasattr(record, k)]
+        if missing:
+            raise ValueError(f"{name}: run state {', '.join(missing)} never set")
+        self.records[name] = record
+        self.add(name, record, Part(keys=tuple(component.RUN_STATE)))
+        self.share([component])
 
     def add(self, name: str, obj: Any, part: Part) -> None:
         if name in self.parts:
@@ -317,7 +368,7 @@ def twin_context(twin) -> Context:
                                shallow=("assignments", "rounds", "violations", "prediction_error")))
     # The human: the component's view of it, and the model behind it.
     h = twin.human
-    ctx.add("human", h, Part(keys=("t", "inputs_seen", "out", "hand", "body", "body_version", "tasks_done", "do_steps")))
+    ctx.hold("human", h)
     fmu = h.fmu
     if callable(getattr(fmu, "serialize", None)) and callable(getattr(fmu, "deserialize", None)):
         ctx.add("fmu", fmu, Part(keys=("input_version",), save=_save_fmu, load=_load_fmu))
@@ -332,7 +383,7 @@ def twin_context(twin) -> Context:
     ctx.add("proximity", cell.proximity, Part(keys=(
         "queries", "body", "_a", "_b", "_centre", "_half", "_hand", "_posed", "_prev", "_base", "_odo_h", "_odo_r",
         "_last_pair", "_last_hand", "_radius")))
-    ctx.add("robot", twin.robot, Part(keys=("result", "ended", "tcp_sample")))
+    ctx.hold("robot", twin.robot)
     ex = twin.robot.executor
     ctx.add("executor", ex, Part(keys=("_phase", "_task", "_tool", "_q_approach", "_line", "_outcome",
                                        "_tool_outcome")))
@@ -342,7 +393,7 @@ def twin_context(twin) -> Context:
                                      "_s", "_last", "_speed_of", "_speed", "_clock_calc"), save=_save_motion, load=_load_motion))
     # The CAN link: both nodes' state and the frames on the wire between two exchanges.
     link = twin.link
-    ctx.add("link", link, Part(keys=("exchanges", "tx_seen", "frames")))
+    ctx.hold("link", link)
     ctx.add("driver", link.driver, Part(keys=(
         "stats", "last_status", "last_heartbeat", "_seq", "_job", "_t_alive", "_t_any_heartbeat", "_ping_seq",
         "_ping_reply", "_drained", "tx_count"), shallow=("frames",)))
@@ -357,14 +408,13 @@ def twin_context(twin) -> Context:
         ctx.add("emulator", link, Part(save=_refuse("the screwdriver emulator runs in another process "
                                                     "(--external-emulator): its state cannot be saved")))
     # Safety, liveness and the recorder's position.
-    ctx.add("safety", twin.safety, Part(keys=("sr_cell", "sr_now", "override", "status", "last_stop_distance",
-                                              "separation", "closest", "_measured_at")))
+    ctx.hold("safety", twin.safety)
     ctx.add("monitor", twin.safety.monitor, Part(keys=fields_of(twin.safety.monitor)))
     lv = twin.liveness
-    ctx.add("liveness", lv, Part(keys=("aside_for", "aside_attempt", "deadlock", "_swept", "_checked")))
-    ctx.add("watchdog", lv.watchdog, Part(keys=fields_of(lv.watchdog)))
-    ctx.add("ladder", lv.ladder, Part(keys=fields_of(lv.ladder)))
-    ctx.add("recording", twin.recording, Part(keys=("dirty", "human_logged")))
+    ctx.hold("liveness", lv)
+    ctx.hold("watchdog", lv.watchdog)
+    ctx.hold("ladder", lv.ladder)
+    ctx.hold("recording", twin.recording)
     # The planner, through its own snapshot (planner.base.PlannerBase); its predictor is stateless.
     if can_fork(twin.planner):
         ctx.add("planner", twin.planner, Part(save=_save_planner, load=_load_planner, deep=True))

@@ -61,6 +61,7 @@ from fmpy.model_description import ModelDescription, read_model_description
 
 from planner.domain import Task
 from twin.core.components.clock import clock, first_step_reaching
+from twin.core.context import run_state
 
 __all__ = [
     "ANTHROPOMETRY_NAMES",
@@ -798,6 +799,7 @@ class HumanFMU:
 PROBE_S = 120.0
 
 
+@run_state("t", "inputs_seen", "out", "hand", "body", "body_version", "tasks_done", "do_steps")
 class HumanComponent:
     def __init__(self, fmu: Any, h: float, lockstep: bool):
         self.fmu = fmu

@@ -42,6 +42,7 @@ import numpy as np
 from planner import rules
 from twin.core import events as ev
 from twin.core.components.clock import first_step_reaching
+from twin.core.context import run_state
 
 Vec3 = tuple[float, float, float]
 
@@ -53,6 +54,7 @@ FMU_WORKSPACE = ((-0.30, -0.90, 0.0), (1.30, 0.90, 1.0))
 _OFFSETS = (0.0, 45.0, -45.0, 90.0, -90.0, 135.0, -135.0, 180.0)
 
 
+@run_state("_t0", "_anchor")
 class ProgressWatchdog:
     """Reports a stall after ``timeout_s`` simulated seconds without progress (see the module docstring)."""
 
@@ -261,14 +263,15 @@ def body_aside_point(hand: Sequence[float], stance: Sequence[float], facing: flo
     return found[attempt % len(found)]
 
 
-@dataclass
+@run_state("asides", "replans")
 class StallLadder:
     """What the orchestrator has tried for the current stall: step-asides, then re-plans, then deadlock."""
 
-    max_asides: int = 4
-    max_replans: int = 1
-    asides: int = 0
-    replans: int = 0
+    def __init__(self, max_asides: int = 4, max_replans: int = 1) -> None:
+        self.max_asides = max_asides
+        self.max_replans = max_replans
+        self.asides = 0
+        self.replans = 0
 
     def clear(self) -> None:
         self.asides = 0
@@ -285,6 +288,7 @@ class StallLadder:
         return "deadlock"
 
 
+@run_state("aside_for", "aside_attempt", "deadlock", "_swept", "_checked")
 class Liveness:
     def __init__(self, product, radii, *, timeout_s: float, planner_id: str, h: float,
                  emit: Callable[[float, ev.Record], None], facing: float = 3.141592653589793):

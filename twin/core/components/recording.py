@@ -13,8 +13,10 @@ from typing import Any
 
 from twin.core import events as ev
 from twin.core.components.clock import clock
+from twin.core.context import run_state
 
 
+@run_state("dirty", "human_logged")
 class RecordingComponent:
     def __init__(self, recorder, cfg, extra_sinks=()):
         self.recorder = recorder

@@ -15,8 +15,10 @@ import numpy as np
 
 from planner.domain import Task
 from twin.core.components.clock import clock, first_step_reaching
+from twin.core.context import run_state
 
 
+@run_state("result", "ended", "tcp_sample")
 class RobotComponent:
     def __init__(self, cell, kin, *, seed: int, h: float, lockstep: bool):
         from twin.core.cell.task_executor import RobotTaskExecutor

@@ -70,6 +70,7 @@ from planner import rules
 from planner.domain import Task
 from planner.rules import ViolationKind
 from twin.core import body as bodymod
+from twin.core.context import run_state
 
 ARM_PARTS = frozenset({"left_upper_arm", "right_upper_arm", "left_forearm", "right_forearm", "left_hand",
                        "right_hand"})
@@ -212,6 +213,7 @@ class SafetyMonitor:
                             sep.hand_distance, touch, s_sr)
 
 
+@run_state("sr_cell", "sr_now", "override", "status", "last_stop_distance", "separation", "closest", "_measured_at")
 class SafetyComponent:
     def __init__(self, config: SSMConfig | None, sr_cell):
         self.monitor = SafetyMonitor(config)

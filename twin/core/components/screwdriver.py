@@ -11,6 +11,7 @@ import math
 
 from twin.core import events as ev
 from twin.core.components.clock import NEVER, clock
+from twin.core.context import run_state
 from twin.errors import TwinError
 
 
@@ -18,6 +19,7 @@ class EmulatorUnavailable(TwinError):
     """``--external-emulator``: no emulator answers on the bus (the message names the bus and the fix)."""
 
 
+@run_state("exchanges", "tx_seen", "frames")
 class ScrewdriverLink:
     def __init__(self, cfg, seed: int):
         from drivers.screwdriver.bus import open_bus
