@@ -3,10 +3,11 @@
 The twin is a wired diagram of components (:mod:`twin.core.components`, wired and checked by
 :mod:`twin.core.diagram`): ``human`` (the FMU), ``robot`` (cell, executor, motion), ``screwdriver`` (the
 CAN link), ``safety`` (SSM and the safety range in force), ``round`` (planner and predictor),
-``recording`` (the sinks' payloads and rates) and ``liveness`` (watchdog, step-aside, deadlock).
-The diagram is checked when the twin is built; the loop below passes each component what it needs in a fixed
-order (some values as arguments, the rest read through the components' references to each other), and
-the task ledger (:mod:`twin.core.components.ledger`) books what happened.
+``recording`` (the sinks' payloads and rates), ``liveness`` (watchdog, step-aside, deadlock) and the task
+``ledger`` (:mod:`twin.core.components.ledger`, which books what happened). The diagram is checked and bound
+when the twin is built: each component reads its inputs along its wires and sends its events along them.
+The loop below calls each component's own step in a fixed order and reads what it books (the metrics)
+through the diagram; the run's state lives in the Context (:mod:`twin.core.context`).
 
 Time is an integer macro-step counter ``n`` with ``t = n * h`` (default h = 10 ms). One macro
 step, in this order:
