@@ -378,6 +378,14 @@ class Cell:
         self._force = np.zeros(m.nv)
         # The servo references are written every 2 ms: contiguous index sets as slices (views, no gather).
         self._ix_pos, self._ix_vel, self._ix_dof = (_as_slice(a) for a in (self._act_pos, self._act_vel, self._dadr))
+        self._ix_q = _as_slice(self._qadr)
+        # The arm's dofs are all of the model's and its position then velocity actuators all of its controls
+        # (the cell as built): play writes a physics step's references as one row, the feed-forward in place.
+        n = len(JOINT_NAMES)
+        ix = (self._ix_pos, self._ix_vel, self._ix_dof)
+        self._play_rows = (all(isinstance(x, slice) for x in ix) and m.nu == 2 * n
+                           and ix == (slice(0, n), slice(n, 2 * n), slice(0, m.nv)))
+        self._dt = float(m.opt.timestep)  # the compiled model's; the cell never changes it
         self._steps = 0
         self.active_task: str | None = None
         self.reset()
@@ -433,7 +441,7 @@ class Cell:
     # --- robot ----------------------------------------------------------------------
 
     def joint_positions(self) -> np.ndarray:
-        return self.data.qpos[self._qadr].copy()
+        return self.data.qpos[self._ix_q].copy()
 
     def joint_velocities(self) -> np.ndarray:
         return self.data.qvel[self._dadr].copy()
@@ -445,12 +453,18 @@ class Cell:
     def joint_lag(self) -> float:
         """Sum over the arm's joints of |qd| dt: how far the kinematics of the last physics step (the link poses
         read now) may lie behind the joint positions."""
-        return float(np.abs(self.data.qvel[self._ix_dof]).sum()) * self.timestep
+        lag = 0.0  # sum |qd|, in numpy's order, on floats (cheaper than numpy on six of them)
+        for v in self.data.qvel[self._ix_dof].tolist():
+            lag += abs(v)
+        return lag * self._dt
 
     def at_rest(self) -> bool:
         """The arm's joints are still: skipping its physics steps while it holds changes nothing visible."""
-        v = self.data.qvel[self._ix_dof]
-        return bool(v.max() < self.REST_SPEED and -v.min() < self.REST_SPEED)
+        rest = self.REST_SPEED
+        for v in self.data.qvel[self._ix_dof].tolist():
+            if not -rest < v < rest:  # an undefined speed is no rest either
+                return False
+        return True
 
     def set_joint_targets(self, q: np.ndarray, qd: np.ndarray | None = None, qdd: np.ndarray | None = None) -> None:
         """Servo references: joint positions and (optionally) velocities and accelerations.
@@ -477,6 +491,16 @@ class Cell:
         ctrl, frc, acc, force = d.ctrl, d.qfrc_applied, self._acc, self._force
         ip, iv = self._ix_pos, self._ix_vel
         step, mul = mujoco.mj_step, mujoco.mj_mulM
+        if self._play_rows:
+            # ctrl is [q*, qd*] and the arm's accelerations are the whole of M(q) qdd's argument: the same
+            # values as below, with two numpy writes a step instead of five.
+            for ref, a in zip(np.concatenate((q, qd), axis=1), np.ascontiguousarray(qdd, dtype=float),
+                              strict=True):
+                ctrl[:] = ref
+                mul(m, d, frc, a)
+                step(m, d)
+            self._steps += len(q)
+            return
         acc.fill(0.0)
         for i in range(len(q)):
             ctrl[ip] = q[i]
