@@ -330,8 +330,8 @@ def twin_context(twin) -> Context:
     cell = twin.robot.cell
     ctx.add("physics", cell, Part(keys=("_steps", "active_task"), save=_save_mujoco, load=_load_mujoco))
     ctx.add("proximity", cell.proximity, Part(keys=(
-        "queries", "body", "_a", "_b", "_centre", "_half", "_hand", "_posed", "_prev", "_base", "_odo_h", "_odo_r",
-        "_last_pair", "_last_hand", "_radius")))
+        "queries", "body", "_raw", "_ab", "_a", "_b", "_centre", "_diff", "_half", "_finite", "_hand", "_posed", "_prev",
+        "_base", "_odo_h", "_odo_r", "_last_pair", "_last_hand", "_radius")))
     ctx.add("robot", twin.robot, Part(keys=("result",)))
     ex = twin.robot.executor
     ctx.add("executor", ex, Part(keys=("_phase", "_task", "_tool", "_q_approach", "_line", "_outcome",

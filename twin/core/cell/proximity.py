@@ -113,6 +113,8 @@ def robot_capsules() -> tuple[RobotCapsule, ...]:
 
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+# Both ends of every body capsule in one index: the a ends in CAPSULES order, then the b ends.
+_CAPSULE_AB = np.concatenate([bodymod.CAPSULE_A, bodymod.CAPSULE_B])
 
 
 class Closest(NamedTuple):
@@ -176,16 +178,22 @@ class Proximity:
         self._fromto = np.zeros(6)
         self._vel = np.zeros(6)
         self._posed = [False] * len(self.hg)
+        self._n, self._nr = len(self.hg), len(self.rg_list)
         self.queries = 0  # exact distance queries asked (bench figures)
         self.body: np.ndarray | None = None
-        self._a = self._b = self._centre = None
-        self._prev = None  # the ends, hand point and joints at the last measurement (coherent bounds)
+        # What set_body derives from the body's points, kept while they stay the same bytes (``_raw``): the
+        # capsules' ends, centres, end-to-end vectors and half lengths, and whether every centre is finite.
+        self._raw: bytes | None = None
+        self._ab = self._a = self._b = self._centre = self._diff = None
+        self._half: list[float] = [0.0] * len(self.hg)
+        self._finite = False
+        self._prev = None  # the points, ends, hand point and joints at the last measurement (coherent bounds)
         self._base: np.ndarray | None = None
         self._last_pair, self._last_hand = (0, 0), 0
-        self._half = np.zeros(len(self.hg))
         self._hand = None  # the working hand's point (set_body)
         self._odo_h: np.ndarray | None = None  # odometers of the coherent bounds (_advance)
         self._odo_r = 0.0
+        self._oh: list[float] = []  # the body odometers as floats, during one measurement
 
     @property
     def radii(self) -> np.ndarray:
@@ -203,12 +211,18 @@ class Proximity:
         """The body's points ((12, >=3), ``twin.core.body.BODY_POINTS``) and the working hand's point for the next
         queries."""
         self.body = body
-        a = self._a = body[bodymod.CAPSULE_A, :3]
-        b = self._b = body[bodymod.CAPSULE_B, :3]
-        self._centre = (a + b) * 0.5
-        diff = b - a
-        self._half = 0.5 * np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        self._posed = [False] * len(self.hg)
+        raw = body[:, :3].tobytes()
+        if raw != self._raw:  # new points (the same bytes as last time give what they gave: kept)
+            self._raw = raw
+            ab = self._ab = body[_CAPSULE_AB, :3]  # every capsule's a, then every capsule's b
+            a, b = self._a, self._b = ab[:self._n], ab[self._n:]
+            centre = ((a + b) * 0.5).tolist()
+            diff = b - a
+            self._half = (0.5 * np.sqrt(np.einsum("ij,ij->i", diff, diff))).tolist()
+            self._centre, self._diff = centre, diff.tolist()
+            # Any infinite or undefined coordinate makes this sum so (a large one may too: then only less is saved).
+            self._finite = math.isfinite(sum([x + y + z for x, y, z in centre]))
+        self._posed = [False] * self._n
         self._gxpos[self.hand_geom] = hand
         self._hand = hand
 
@@ -217,11 +231,13 @@ class Proximity:
         so the axis is taken pointing up and the shortest rotation from +z never degenerates)."""
         g = self.hg[i]
         self._gxpos[g] = self._centre[i]
-        half = float(self._half[i])
+        half = self._half[i]
         if self._sphere[i] or half < 1e-12:
             self._gxmat[g] = _IDENTITY
         else:
-            ux, uy, uz = ((self._b[i] - self._a[i]) / (2.0 * half)).tolist()
+            dx, dy, dz = self._diff[i]
+            length = 2.0 * half
+            ux, uy, uz = dx / length, dy / length, dz / length
             if uz < 0.0:
                 ux, uy, uz = -ux, -uy, -uz
             k = 1.0 / (1.0 + uz)
@@ -239,31 +255,39 @@ class Proximity:
     # is the exact minimum over every pair, usually after one or two queries.
     ROBOT_LEVER = 1.2  # m: no point of the arm or tool lies farther than this from a joint axis
 
-    def _advance(self, q: np.ndarray | None, lag: float) -> None:
+    def _advance(self, q: list[float] | None, lag: float) -> None:
         """Move the odometers by how far each body capsule's ends, the hand point and the arm moved. The arm's
-        capsules are where the last physics step's kinematics put them, which is ``q`` or ``q`` less one step of
-        the joint velocities: ``lag`` (sum |qd| dt) bounds that difference, at each end of the interval."""
-        a, b = self._a, self._b
+        capsules are where the last physics step's kinematics put them, which is ``q`` (joint positions, as
+        floats) or ``q`` less one step of the joint velocities: ``lag`` (sum |qd| dt) bounds that difference, at
+        each end of the interval."""
+        ab = self._ab
+        hand = self._hand
         if self._prev is None:
-            self._base = np.full((len(self.hg) + 1, len(self.rg_list)), -math.inf)
-            self._odo_h = np.zeros(len(self.hg) + 1)
+            self._base = np.full((self._n + 1, self._nr), -math.inf)
+            self._odo_h = np.zeros(self._n + 1)
             self._odo_r = 0.0
         else:
-            pa, pb, ph, pq, plag = self._prev
-            da, db = a - pa, b - pb
-            move = np.maximum(np.einsum("ij,ij->i", da, da), np.einsum("ij,ij->i", db, db))
-            self._odo_h[:-1] += np.sqrt(move)
-            self._odo_h[-1] += math.dist(self._hand, ph)
+            praw, pab, ph, pq, plag = self._prev
+            # Points of the same bytes, all finite, moved by exactly 0: the odometers stay as they are.
+            if praw != self._raw or not self._finite:
+                d = ab - pab
+                d2 = np.einsum("ij,ij->i", d, d)
+                n = self._n
+                self._odo_h[:-1] += np.sqrt(np.maximum(d2[:n], d2[n:]))
+            self._odo_h[-1] += math.dist(hand, ph)
             if q is not None and pq is not None:
-                self._odo_r += (float(np.abs(q - pq).sum()) + lag + plag) * self.ROBOT_LEVER
+                dq = 0.0  # sum |q - pq|, in numpy's order
+                for x, y in zip(q, pq, strict=True):
+                    dq += abs(x - y)
+                self._odo_r += (dq + lag + plag) * self.ROBOT_LEVER
             else:
                 self._base.fill(-math.inf)  # no joint reading to bound the arm's motion: ask every pair again
-        self._prev = (a, b, np.array(self._hand, dtype=float), None if q is None else q.copy(), lag)
+        ph = hand if type(hand) is tuple else tuple(np.asarray(hand, dtype=float).tolist())
+        self._prev = (self._raw, ab, ph, q, lag)
 
     def _query(self, i: int, j: int) -> float:
         """The exact distance of body capsule ``i`` (the hand point for ``i == n``) and robot capsule ``j``."""
-        n = len(self.hg)
-        if i == n:
+        if i == self._n:
             dd = self._dist(self.model, self.data, self.hand_geom, self.rg_list[j], DIST_MAX, self._fromto)
             dd += HAND_POINT_RADIUS
         else:
@@ -271,27 +295,27 @@ class Proximity:
                 self._pose(i)
             dd = self._dist(self.model, self.data, self.hg[i], self.rg_list[j], DIST_MAX, self._fromto)
         self.queries += 1
-        self._base[i, j] = dd + self._odo_h[i] + self._odo_r
+        self._base[i, j] = dd + self._oh[i] + self._odo_r
         return dd
 
-    def _search(self, row: slice | int, start: tuple[int, int]) -> tuple[float, int, int, np.ndarray]:
-        """The exact minimum over the pairs of ``row`` (the body's rows, or the hand's), from pair ``start``."""
+    def _search(self, lower: np.ndarray, r0: int, start: tuple[int, int]) -> tuple[float, int, int, np.ndarray]:
+        """The exact minimum over the pairs of rows ``r0`` on, whose lower bounds are ``lower`` (flat, row by row,
+        taken before any query of this search), from pair ``start``. The bound of ``start`` itself is never
+        looked at again: its pair is asked first and skipped after, so an old or a new bound of it asks the same."""
         best = self._query(*start)
         bi, bj, best_ft = start[0], start[1], self._fromto.copy()
-        lower = self._base[row] - (self._odo_h[row][:, None] if isinstance(row, slice) else self._odo_h[row]) \
-            - self._odo_r
-        lower = np.atleast_2d(lower)
-        r0 = (row.start or 0) if isinstance(row, slice) else row
-        nr = len(self.rg_list)
-        cand = np.flatnonzero(lower.ravel() < best)
+        cand = (lower < best).nonzero()[0]
         if len(cand):
-            flat = lower.ravel()
-            for k in cand[np.argsort(flat[cand], kind="stable")].tolist():
-                if flat[k] >= best:
+            if len(cand) > 1:
+                cand = cand[np.argsort(lower[cand], kind="stable")]
+            nr = self._nr
+            si, sj = start
+            for k, bound in zip(cand.tolist(), lower[cand].tolist(), strict=True):
+                if bound >= best:
                     break
                 i, j = divmod(k, nr)
                 i += r0
-                if (i, j) == start:
+                if i == si and j == sj:
                     continue
                 dd = self._query(i, j)
                 if dd < best:
@@ -302,11 +326,15 @@ class Proximity:
         """The closest (body capsule, robot capsule) pair and the hand point's distance to the robot, exactly,
         for the body of :meth:`set_body` and the arm at joint positions ``q`` (``lag``: sum |qd| dt, see
         :meth:`_advance`); without ``q`` every pair is asked."""
-        self._advance(None if q is None else np.asarray(q, dtype=float), lag)
-        n = len(self.hg)
-        best, bi, bj, ft = self._search(slice(0, n), self._last_pair)
+        self._advance(None if q is None else np.asarray(q, dtype=float).tolist(), lag)
+        n = self._n
+        # Every pair's lower bound, once: a query changes only its own pair's.
+        lower = self._base - self._odo_h[:, None]
+        lower -= self._odo_r
+        self._oh = self._odo_h.tolist()
+        best, bi, bj, ft = self._search(lower[:n].ravel(), 0, self._last_pair)
         self._last_pair = (bi, bj)
-        hd, _, hj, hft = self._search(n, (n, self._last_hand))
+        hd, _, hj, hft = self._search(lower[n], n, (n, self._last_hand))
         self._last_hand = hj
         p_h, p_r = ft[:3], ft[3:]
         closest = Closest(float(best), self.human_names[bi], self.robot_names[bj], p_h, p_r, self._along(bi, p_h))
