@@ -46,24 +46,12 @@ class RecordingComponent:
     def after_step(self, n: int, h: float) -> None:
         """Macro step ``n`` ran: its CAN frames, and a frame and /human sample on their ticks."""
         self.dirty = True
-        rec = self.recorder
-        if rec is None:
-            return
-        u = self.u
-        for f in u.frames():
-            rec.can(f)
-        t1 = clock(n + 1, h)
-        hout = u.outputs()
-        if (n + 1) % self.frame_every == 0:
-            self._frame(t1, hout)
-            self.dirty = False
-        if (n + 1) % self.human_every == 0 and (self.lockstep or hout != self.human_logged):
-            rec.human(t1, u.record(hout))
-            self.human_logged = hout
+        self.after_skip(n, 1, h)
 
     def after_skip(self, n: int, k: int, h: float) -> None:
-        """Steps ``n .. n + k - 1`` skipped: the frames due meanwhile, and one frame (and /human sample)
-        on the first tick in the stretch if the last change is not on record yet."""
+        """Steps ``n .. n + k - 1`` ran or were skipped: the CAN frames exchanged meanwhile, and one frame (and
+        /human sample) on the first tick in the stretch if the last change is not on record yet (lock-step, which
+        never skips, writes /human at every tick)."""
         rec = self.recorder
         if rec is None:
             return
@@ -78,7 +66,7 @@ class RecordingComponent:
             self.dirty = False
         he = self.human_every
         first = ((n + 1 + he - 1) // he) * he
-        if first <= n + k and hout != self.human_logged:
+        if first <= n + k and (self.lockstep or hout != self.human_logged):
             rec.human(clock(first, h), u.record(hout))
             self.human_logged = hout
 
