@@ -3,7 +3,7 @@ wiring.
 
 Each component declares its input and output ports, how often it needs a step (its rate) and, per port,
 where the object carries it (``via``: a dotted path from the object). An output's ``via`` is how its value is
-computed: an attribute (``hand``, ``out.tasks_done``), or a method, written with its parentheses (``tcp()``;
+computed: an attribute (``hand``, ``status``), or a method, written with its parentheses (``tcp()``;
 ``cell_state(t)``: a value the reader asks for at a time). An input's ``via`` names the method that reads it
 (sampled ports) or the handler it calls (event ports, :attr:`ComponentSpec.events`: an order, a task, a
 step-aside, a re-plan).
@@ -276,7 +276,7 @@ SPECS: Mapping[str, ComponentSpec] = {s.name: s for s in (
                   ("speed_override", "status", "separation", "closest_pair", "safety_range", "monitored_range",
                    "clearances"),
                   "whenever the body or the arm can have moved; skipped steps are counted, not evaluated",
-                  _has("measure", "check", "safety_range", "monitor"),
+                  _has("measure", "check", "range_in_force", "monitor"),
                   via={"body": "measure", "body_version": "measure", "hand": "measure", "arm": "measure",
                        "human_task": "check", "robot_busy": "check", "speed_override": "override",
                        "status": "status", "separation": "separation", "closest_pair": "closest",

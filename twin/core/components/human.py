@@ -799,7 +799,7 @@ class HumanFMU:
 PROBE_S = 120.0
 
 
-@run_state("t", "inputs_seen", "out", "hand", "body", "body_version", "tasks_done", "do_steps")
+@run_state("t", "inputs_seen", "out", "hand", "body", "body_version", "do_steps")
 class HumanComponent:
     def __init__(self, fmu: Any, h: float, lockstep: bool):
         self.fmu = fmu
@@ -812,12 +812,16 @@ class HumanComponent:
         self.hand = None
         self.body = None  # (12, 6): the body points and their velocities (twin.core.body.BODY_POINTS)
         self.body_version = 0  # bumped whenever the body is read anew
-        self.tasks_done = 0  # the FMU's count of finished tasks, as last read
         self.do_steps = 0  # FMU doStep calls (twin bench's work counts)
         self.u = None  # the inputs, wired by the diagram (bind): the tool position
 
     def bind(self, u, send) -> None:  # noqa: ARG002 - the human sends no events
         self.u = u
+
+    @property
+    def tasks_done(self) -> int:
+        """The FMU's count of finished tasks, as last read (0 before the first read)."""
+        return 0 if self.out is None else self.out.tasks_done
 
     def start(self) -> None:
         """At the first macro step: the outputs as the FMU gives them after initialisation."""
@@ -825,7 +829,6 @@ class HumanComponent:
         self.hand = (self.out.hand_x, self.out.hand_y, self.out.hand_z)
         self.body = self.fmu.body()
         self.body_version += 1
-        self.tasks_done = self.out.tasks_done
         self.t = 0.0
         self.inputs_seen = -1
 
@@ -874,7 +877,6 @@ class HumanComponent:
         self.hand = (self.out.hand_x, self.out.hand_y, self.out.hand_z)
         self.body = fmu.body()
         self.body_version += 1
-        self.tasks_done = self.out.tasks_done
         return self.out
 
     # -- orders from the master -----------------------------------------------------------------

@@ -163,8 +163,9 @@ class TaskLedger:
         """The step ending at ``t1``: the FMU's count of finished tasks and the robot's outcome end tasks."""
         s = self.state
         u = self.u
-        if u.tasks_done() > s.tasks_done_seen:
-            s.tasks_done_seen = u.tasks_done()
+        done = u.tasks_done()
+        if done > s.tasks_done_seen:
+            s.tasks_done_seen = done
             # Drop the command so the next task is a rising edge even at the same target.
             self.send.release()
             self.end_task("human", t1, "done", {})

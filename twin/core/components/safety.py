@@ -67,7 +67,6 @@ from typing import Literal
 
 from planner import contact as pfl
 from planner import rules
-from planner.domain import Task
 from planner.rules import ViolationKind
 from twin.core import body as bodymod
 from twin.core.context import run_state
@@ -229,10 +228,6 @@ class SafetyComponent:
 
     def bind(self, u, send) -> None:  # noqa: ARG002 - the monitor sends no events
         self.u = u
-
-    def safety_range(self, human_task: Task | None) -> float:
-        """The human's safety range for ``human_task`` (001 Eq. 1, as the rule book states it)."""
-        return rules.safety_range(self.sr_cell, human_task)
 
     def range_in_force(self) -> float:
         """The human's safety range in force now, for the task the ledger says the human has (with the ranges
